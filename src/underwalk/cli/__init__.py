@@ -1,0 +1,1 @@
+"""Command-line interface: ``underwalk COMMAND ...`` (thin layer over the library)."""

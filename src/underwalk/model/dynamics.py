@@ -1,0 +1,257 @@
+"""Numeric model of a planar chain: what a robot *does* at a state.
+
+:class:`Model` joins a :class:`~underwalk.model.params.ChainParams` (what the
+robot is) to compiled kernels (how it is evaluated; see
+:mod:`underwalk.model.codegen`). Methods check their inputs and name the bad
+argument; the raw kernels in :attr:`Model.kernels` skip the checks and are
+what compiled code (the integrator) calls, with :attr:`Model.p` as the
+parameter vector.
+
+Coordinates and conventions: :mod:`underwalk.model.chain`.
+Equation of motion (thesis 3.53 / 4.1)::
+
+    D(q) ddq + C(q, dq) dq + G(q) = B tau
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from functools import cached_property
+
+import numpy as np
+
+from ..errors import ParameterError, ShapeError
+from .chain import CHAIN, Coordinates
+from .params import ChainParams
+
+__all__ = ["Model", "planar_chain"]
+
+
+def _vec(x, n: int, name: str) -> np.ndarray:
+    try:
+        a = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ShapeError(f"{name} = {x!r}: must be an array of {n} numbers") from None
+    if a.shape != (n,):
+        raise ShapeError(f"{name} must have shape ({n},), got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        bad = [i for i in range(n) if not math.isfinite(a[i])]
+        raise ShapeError(f"{name}[{bad[0]}] = {float(a[bad[0]])!r}: must be finite")
+    return a
+
+
+class Model:
+    """Euler-Lagrange model of a planar serial chain, compiled.
+
+    Parameters
+    ----------
+    params : ChainParams
+        Links, gravity and actuation, in chain order.
+    coords : Coordinates, optional
+        Robot ordering of the chain coordinates (default: chain order).
+    name : str
+        Name shown in tables.
+
+    Notes
+    -----
+    The first construction of a chain *structure* (number of links, order,
+    actuation) derives the model with SymPy and generates code; later
+    constructions, in this or another process, load it from the cache.
+    """
+
+    def __init__(self, params: ChainParams, coords: Coordinates | None = None, name: str = ""):
+        if not isinstance(params, ChainParams):
+            raise ParameterError(f"params = {params!r}: must be a ChainParams")
+        coords = coords or CHAIN(params.n)
+        if coords.n != params.n:
+            raise ParameterError(
+                f"coordinates {coords.label!r} have {coords.n} entries but the chain has {params.n} links"
+            )
+        self.params = params
+        self.coords = coords
+        self.name = name or f"{params.n}-link chain"
+        self._p = params.vector()
+        self._p.flags.writeable = False
+        from .codegen import load_kernels
+
+        self.kernels, self.kernel_path, self.generated = load_kernels(
+            coords.order, params.actuated, lambda: self.symbolic
+        )
+        act = [k for k in range(self.n) if params.actuated[coords.order[k]]]
+        B = np.zeros((self.n, len(act)))
+        for col, k in enumerate(act):
+            B[k, col] = 1.0
+        B.flags.writeable = False
+        self._B = B
+        self.actuated_indices = tuple(act)
+
+    # ------------------------------------------------------------------ structure
+
+    @property
+    def n(self) -> int:
+        """Degrees of freedom."""
+        return self.params.n
+
+    @property
+    def m(self) -> int:
+        """Number of actuated joints (inputs)."""
+        return self._B.shape[1]
+
+    @property
+    def p(self) -> np.ndarray:
+        """Packed parameter vector passed to the kernels (read-only)."""
+        return self._p
+
+    @cached_property
+    def symbolic(self):
+        """The :class:`~underwalk.model.lagrange.SymbolicModel` (derived on first use)."""
+        from .lagrange import derive
+
+        return derive(self.coords, self.params.actuated)
+
+    def with_params(self, params: ChainParams, name: str | None = None) -> "Model":
+        """Same structure, other parameters: reuses the compiled kernels."""
+        if params.n != self.n or params.actuated != self.params.actuated:
+            raise ParameterError("with_params needs the same number of links and actuation")
+        new = object.__new__(type(self))
+        new.__dict__.update(self.__dict__)
+        new.__dict__.pop("symbolic", None)
+        if "symbolic" in self.__dict__:
+            new.__dict__["symbolic"] = self.__dict__["symbolic"]
+        new.params = params
+        new.name = name or self.name
+        new._p = params.vector()
+        new._p.flags.writeable = False
+        return new
+
+    def with_gravity(self, gravity: float) -> "Model":
+        return self.with_params(replace(self.params, gravity=gravity))
+
+    def to_chain(self, q) -> np.ndarray:
+        """Robot coordinates -> chain coordinates (first axis)."""
+        return self.coords.to_chain(q)
+
+    def from_chain(self, theta) -> np.ndarray:
+        """Chain coordinates -> robot coordinates (first axis)."""
+        return self.coords.from_chain(theta)
+
+    # ------------------------------------------------------------------ dynamics
+
+    def mass_matrix(self, q) -> np.ndarray:
+        """D(q), symmetric positive definite, (n, n) [kg m^2]."""
+        return self.kernels.mass_matrix(_vec(q, self.n, "q"), self._p)
+
+    def coriolis_matrix(self, q, dq) -> np.ndarray:
+        """C(q, dq) from the Christoffel symbols of D, (n, n)."""
+        return self.kernels.coriolis_matrix(_vec(q, self.n, "q"), _vec(dq, self.n, "dq"), self._p)
+
+    def gravity_vector(self, q) -> np.ndarray:
+        """G(q) = dP/dq, (n,) [N m]."""
+        return self.kernels.gravity_vector(_vec(q, self.n, "q"), self._p)
+
+    def input_matrix(self) -> np.ndarray:
+        """B, (n, m): generalized force = B tau (read-only)."""
+        return self._B
+
+    def bias(self, q, dq) -> np.ndarray:
+        """C(q, dq) dq + G(q), (n,)."""
+        return self.kernels.bias(_vec(q, self.n, "q"), _vec(dq, self.n, "dq"), self._p)
+
+    def forward_dynamics(self, q, dq, tau=None) -> np.ndarray:
+        """ddq = D^-1 (B tau - C dq - G), (n,).
+
+        ``tau`` holds one torque per actuated joint [N m]; ``None`` means zero.
+        """
+        t = np.zeros(self.m) if tau is None else _vec(tau, self.m, "tau")
+        return self.kernels.forward_dynamics(_vec(q, self.n, "q"), _vec(dq, self.n, "dq"), t, self._p)
+
+    def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
+        """Generalized forces D ddq + C dq + G, (n,) (all joints, actuated or not)."""
+        q = _vec(q, self.n, "q")
+        dq = _vec(dq, self.n, "dq")
+        ddq = _vec(ddq, self.n, "ddq")
+        return self.kernels.mass_matrix(q, self._p) @ ddq + self.kernels.bias(q, dq, self._p)
+
+    # ------------------------------------------------------------------ energy
+
+    def kinetic_energy(self, q, dq) -> float:
+        """K = 1/2 dq^T D dq [J]."""
+        return float(self.kernels.kinetic_energy(_vec(q, self.n, "q"), _vec(dq, self.n, "dq"), self._p))
+
+    def potential_energy(self, q) -> float:
+        """P = sum m_i g y_ci [J] (zero at the pivot height)."""
+        return float(self.kernels.potential_energy(_vec(q, self.n, "q"), self._p))
+
+    def total_energy(self, q, dq) -> float:
+        """K + P [J]."""
+        return self.kinetic_energy(q, dq) + self.potential_energy(q)
+
+    # ------------------------------------------------------------------ kinematics
+
+    def joint_positions(self, q) -> np.ndarray:
+        """Joint positions p_0 (pivot) .. p_n (free end), (n+1, 2) [m]."""
+        return self.kernels.joint_positions(_vec(q, self.n, "q"), self._p)
+
+    def com_positions(self, q) -> np.ndarray:
+        """Centres of mass of the links, chain order, (n, 2) [m]."""
+        return self.kernels.com_positions(_vec(q, self.n, "q"), self._p)
+
+    def centre_of_mass(self, q) -> np.ndarray:
+        """Centre of mass of the whole chain, (2,) [m]."""
+        masses = self._p[self.n: 2 * self.n]
+        return masses @ self.com_positions(q) / masses.sum()
+
+    def foot_position(self, q) -> np.ndarray:
+        """Free end (swing foot) position, (2,) [m]."""
+        return self.kernels.foot_position(_vec(q, self.n, "q"), self._p)
+
+    def foot_velocity(self, q, dq) -> np.ndarray:
+        """Free end velocity, (2,) [m/s]."""
+        return self.kernels.foot_velocity(_vec(q, self.n, "q"), _vec(dq, self.n, "dq"), self._p)
+
+    def foot_jacobian(self, q) -> np.ndarray:
+        """d(foot position)/dq, (2, n) [m]."""
+        return self.kernels.foot_jacobian(_vec(q, self.n, "q"), self._p)
+
+    # ------------------------------------------------------------------ display
+
+    def latex(self, numeric: bool = False) -> dict[str, str]:
+        """LaTeX of D, C, G, K, P in robot coordinates.
+
+        With ``numeric=True`` the robot's parameter values are substituted
+        (6 significant digits); otherwise the parameters stay symbolic.
+        """
+        return self.symbolic.latex(values=self._p if numeric else None)
+
+    def describe(self) -> str:
+        """Parameter table with units and the coordinate convention."""
+        lines = [f"{self.name}: {self.n} links, {self.m} actuated joints",
+                 self.params.table(),
+                 f"coordinates ({self.coords.label}): "
+                 + ", ".join(f"{nm} = theta{j + 1}" for nm, j in zip(self.coords.names, self.coords.order))]
+        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        return f"<Model {self.name!r}: n={self.n}, coords={self.coords.label}>"
+
+
+def planar_chain(lengths, masses, coms, inertias, gravity: float = 9.81, actuated=None,
+                 names=None) -> Model:
+    """Any planar chain pinned at the origin, in chain coordinates.
+
+    Parameters
+    ----------
+    lengths, masses, coms, inertias : sequence of float, length n
+        Per-link length [m], mass [kg], centre-of-mass distance from the
+        proximal joint [m] and moment of inertia about the centre of mass
+        [kg m^2].
+    gravity : float
+        [m/s^2].
+    actuated : sequence of bool, optional
+        Default: ground pivot passive, all other joints actuated.
+    names : sequence of str, optional
+        Link names.
+    """
+    params = ChainParams.from_arrays(lengths, masses, coms, inertias, gravity, actuated, names)
+    return Model(params)

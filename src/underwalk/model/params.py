@@ -1,0 +1,171 @@
+"""Physical parameters of a planar chain: what a robot *is*.
+
+Frozen dataclasses with units and validation. They know nothing about how the
+model is evaluated; :mod:`underwalk.model.dynamics` turns them into numbers.
+
+All quantities are SI: lengths in m, masses in kg, moments of inertia in
+kg m^2 about the link's centre of mass, gravity in m/s^2.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from ..errors import ParameterError
+
+__all__ = ["Link", "ChainParams"]
+
+
+def _finite(value, what: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{what} = {value!r}: must be a number") from None
+    if not math.isfinite(v):
+        raise ParameterError(f"{what} = {v!r}: must be finite")
+    return v
+
+
+@dataclass(frozen=True)
+class Link:
+    """One rigid link of a planar chain.
+
+    Parameters
+    ----------
+    length : float
+        Distance from the proximal joint to the distal joint [m], > 0.
+    mass : float
+        Mass [kg], > 0.
+    com : float
+        Distance of the centre of mass from the proximal joint along the link
+        [m], in ``[0, length]``.
+    inertia : float
+        Moment of inertia about the centre of mass, axis normal to the plane
+        [kg m^2], >= 0.
+    name : str
+        Label used in tables and error messages.
+    """
+
+    length: float
+    mass: float
+    com: float
+    inertia: float
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        where = (self.name if self.name.isidentifier() else f"link {self.name!r}") if self.name else "link"
+        L = _finite(self.length, f"{where}.length")
+        m = _finite(self.mass, f"{where}.mass")
+        c = _finite(self.com, f"{where}.com")
+        J = _finite(self.inertia, f"{where}.inertia")
+        if L <= 0:
+            raise ParameterError(f"{where}.length = {L!r} m: must be > 0")
+        if m <= 0:
+            raise ParameterError(f"{where}.mass = {m!r} kg: must be > 0")
+        if not (0.0 <= c <= L):
+            raise ParameterError(
+                f"{where}.com = {c!r} m: the centre of mass must lie on the link, in [0, length = {L!r}]"
+            )
+        if J < 0:
+            raise ParameterError(f"{where}.inertia = {J!r} kg m^2: must be >= 0")
+        for attr, v in (("length", L), ("mass", m), ("com", c), ("inertia", J)):
+            object.__setattr__(self, attr, v)
+
+    def reversed(self, name: str | None = None) -> "Link":
+        """The same body walked from the other end (centre of mass ``length - com``)."""
+        return Link(self.length, self.mass, self.length - self.com, self.inertia,
+                    self.name if name is None else name)
+
+
+@dataclass(frozen=True)
+class ChainParams:
+    """Parameters of a planar serial chain pinned at the origin.
+
+    Parameters
+    ----------
+    links : sequence of Link
+        Links from the ground pivot (link 1) to the free end (link n).
+    gravity : float
+        Gravitational acceleration [m/s^2], >= 0, acting along -y.
+    actuated : sequence of bool, optional
+        Which chain joints carry a motor. Default: the ground pivot is passive,
+        all other joints are actuated (the walker's stance foot is a point foot).
+    """
+
+    links: tuple[Link, ...]
+    gravity: float = 9.81
+    actuated: tuple[bool, ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        links = tuple(self.links)
+        if len(links) < 1:
+            raise ParameterError("links: a chain needs at least one link")
+        for i, link in enumerate(links):
+            if not isinstance(link, Link):
+                raise ParameterError(f"links[{i}] = {link!r}: must be a Link")
+        g = _finite(self.gravity, "gravity")
+        if g < 0:
+            raise ParameterError(f"gravity = {g!r} m/s^2: must be >= 0")
+        act = tuple(self.actuated) if len(self.actuated) else (False,) + (True,) * (len(links) - 1)
+        if len(act) != len(links):
+            raise ParameterError(
+                f"actuated has {len(act)} entries but the chain has {len(links)} links"
+            )
+        act = tuple(bool(a) for a in act)
+        object.__setattr__(self, "links", links)
+        object.__setattr__(self, "gravity", g)
+        object.__setattr__(self, "actuated", act)
+
+    @property
+    def n(self) -> int:
+        """Number of links (= degrees of freedom)."""
+        return len(self.links)
+
+    def vector(self) -> np.ndarray:
+        """Packed parameter vector used by the compiled kernels.
+
+        Layout (length 4 n + 1): ``[l_1..l_n, m_1..m_n, c_1..c_n, I_1..I_n, g]``.
+        """
+        L = [k.length for k in self.links]
+        m = [k.mass for k in self.links]
+        c = [k.com for k in self.links]
+        J = [k.inertia for k in self.links]
+        return np.array(L + m + c + J + [self.gravity], dtype=np.float64)
+
+    @classmethod
+    def from_arrays(cls, lengths: Sequence[float], masses: Sequence[float],
+                    coms: Sequence[float], inertias: Sequence[float],
+                    gravity: float = 9.81, actuated: Sequence[bool] | None = None,
+                    names: Sequence[str] | None = None) -> "ChainParams":
+        """Build from per-link arrays; the arrays must all have length n."""
+        arrays = {"lengths": lengths, "masses": masses, "coms": coms, "inertias": inertias}
+        sizes = {}
+        for key, arr in arrays.items():
+            a = np.atleast_1d(np.asarray(arr, dtype=object))
+            if a.ndim != 1:
+                raise ParameterError(f"{key} must be a 1-D sequence, got shape {a.shape}")
+            sizes[key] = a.size
+        if len(set(sizes.values())) != 1:
+            raise ParameterError(f"per-link arrays differ in length: {sizes}")
+        n = sizes["lengths"]
+        names = list(names) if names is not None else [f"link{i + 1}" for i in range(n)]
+        links = tuple(
+            Link(lengths[i], masses[i], coms[i], inertias[i], names[i]) for i in range(n)
+        )
+        return cls(links, gravity, tuple(actuated) if actuated is not None else ())
+
+    def table(self) -> str:
+        """Plain-text table of the parameters with units."""
+        rows = [("link", "length [m]", "mass [kg]", "com [m]", "inertia [kg cm^2]", "actuated")]
+        for i, (k, a) in enumerate(zip(self.links, self.actuated)):
+            rows.append((f"{i + 1} {k.name}", f"{k.length:.6g}", f"{k.mass:.6g}",
+                         f"{k.com:.6g}", f"{k.inertia * 1e4:.6g}", "yes" if a else "no"))
+        widths = [max(len(r[j]) for r in rows) for j in range(len(rows[0]))]
+        lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows]
+        lines.insert(1, "  ".join("-" * w for w in widths))
+        lines.append(f"gravity g = {self.gravity:g} m/s^2 (along -y)")
+        return "\n".join(lines)

@@ -1,0 +1,28 @@
+"""Ready-made robots: the Acrobot and the 4-link walkers (ideal and CTU).
+
+=====================  ==========================================================
+``acrobot()``          two-link Acrobot, Spong's parameters (chain coordinates)
+``four_link_ideal()``  four equal uniform rods (thesis 3.1.6), thesis ch. 4 coords
+``four_link_ctu()``    the CTU Prague testbed from its parts list (thesis 3.2)
+``get(name)``          any of them by CLI name (``acrobot``, ``four-link-ideal``,
+                       ``four-link-ctu``)
+=====================  ==========================================================
+"""
+
+from .acrobot import acrobot
+from .four_link import Walker, four_link_ctu, four_link_ideal
+
+__all__ = ["acrobot", "four_link_ideal", "four_link_ctu", "Walker", "get", "NAMES"]
+
+NAMES = ("acrobot", "four-link-ideal", "four-link-ctu")
+
+
+def get(name: str):
+    """Robot by name (one of :data:`NAMES`)."""
+    makers = {"acrobot": acrobot, "four-link-ideal": four_link_ideal, "four-link-ctu": four_link_ctu}
+    key = name.strip().lower().replace("_", "-")
+    if key not in makers:
+        from ..errors import ParameterError
+
+        raise ParameterError(f"unknown robot {name!r}: choose one of {', '.join(NAMES)}")
+    return makers[key]()

@@ -50,7 +50,7 @@ from pathlib import Path
 
 __all__ = ["cache_dir", "structure_key", "load_kernels", "generate_source"]
 
-CODEGEN_VERSION = "1"
+CODEGEN_VERSION = "2"
 _HERE = Path(__file__).resolve().parent
 
 
@@ -90,12 +90,75 @@ def _printer():
     return _Printer({"fully_qualified_modules": True, "standard": "python3"})
 
 
-def _body(exprs, header, emit_outputs, printer):
+def _trig_rewrite(exprs, sm):
+    """Express every sin/cos of a sum of consecutive chain angles through the
+    sines and cosines of the absolute link angles phi_i.
+
+    The derivation leaves terms like cos(q2 + q3 + q4); each is
+    ``cos(phi_b - phi_a)`` for absolute angles phi. Rewriting with the
+    angle-addition formulas leaves n sine/cosine pairs to evaluate instead of
+    one per distinct argument (about 20 for the 4-link), which halves the cost
+    of the kernels. Returns the new expressions and the header lines that
+    compute ``_ph_i``, ``_S_i``, ``_C_i``.
+    """
+    import sympy as sp
+
+    n = sm.n
+    chain_of = {sm.q[sm.coords.inverse[j]]: j for j in range(n)}
+    S = [sp.Symbol(f"_S_{i}") for i in range(n)]
+    Cc = [sp.Symbol(f"_C_{i}") for i in range(n)]
+    used = set()
+
+    def split(arg):
+        terms = sp.Add.make_args(arg)
+        idx = []
+        for t in terms:
+            if t not in chain_of:
+                return None
+            idx.append(chain_of[t])
+        idx.sort()
+        if idx != list(range(idx[0], idx[-1] + 1)):
+            return None
+        return idx[0] - 1, idx[-1]       # arg = phi_b - phi_a (phi_-1 = 0)
+
+    def sc(i):
+        used.add(i)
+        return S[i], Cc[i]
+
+    def rewrite(e):
+        reps = {}
+        for f in e.atoms(sp.sin, sp.cos):
+            ab = split(f.args[0])
+            if ab is None:
+                continue
+            a, b = ab
+            Sb, Cb = sc(b)
+            if a < 0:
+                reps[f] = Sb if isinstance(f, sp.sin) else Cb
+            else:
+                Sa, Ca = sc(a)
+                reps[f] = (Sb * Ca - Cb * Sa) if isinstance(f, sp.sin) else (Cb * Ca + Sb * Sa)
+        return e.xreplace(reps) if reps else e
+
+    new = [rewrite(e) for e in exprs]
+    header = []
+    inv = sm.coords.inverse
+    for i in sorted(used):
+        header.append(f"_ph_{i} = " + " + ".join(f"q[{inv[j]}]" for j in range(i + 1)))
+        header.append(f"_S_{i} = math.sin(_ph_{i})")
+        header.append(f"_C_{i} = math.cos(_ph_{i})")
+    return new, header
+
+
+def _body(exprs, header, emit_outputs, printer, sm=None):
     """CSE ``exprs`` and return code lines: temporaries, then outputs."""
     import sympy as sp
 
-    reps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_x"), optimizations="basic")
     lines = list(header)
+    if sm is not None:
+        exprs, trig = _trig_rewrite(exprs, sm)
+        lines += trig
+    reps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_x"), optimizations="basic")
     for sym, val in reps:
         lines.append(f"{sym} = {printer.doprint(val)}")
     lines.extend(emit_outputs([printer.doprint(e) for e in reduced]))
@@ -167,7 +230,7 @@ def generate_source(sm) -> str:
         return ls
 
     src += _function("mass_matrix", ["q", "p"],
-                     _body([sm.D[i, j] for i, j in upper], _unpack(sm, False), emit_D, pr), "D")
+                     _body([sm.D[i, j] for i, j in upper], _unpack(sm, False), emit_D, pr, sm), "D")
 
     def emit_mat(name, rows, cols):
         def emit(vals):
@@ -183,12 +246,12 @@ def generate_source(sm) -> str:
         return emit
 
     src += _function("coriolis_matrix", ["q", "dq", "p"],
-                     _body(list(sm.C), _unpack(sm, True), emit_mat("C", n, n), pr), "C")
+                     _body(list(sm.C), _unpack(sm, True), emit_mat("C", n, n), pr, sm), "C")
     src += _function("gravity_vector", ["q", "p"],
-                     _body(list(sm.G), _unpack(sm, False), emit_vec("G", n), pr), "G")
+                     _body(list(sm.G), _unpack(sm, False), emit_vec("G", n), pr, sm), "G")
     h = list(sm.bias)
     src += _function("bias", ["q", "dq", "p"],
-                     _body(h, _unpack(sm, True), emit_vec("h", n), pr), "h")
+                     _body(h, _unpack(sm, True), emit_vec("h", n), pr, sm), "h")
 
     def emit_into(vals):
         ls = []
@@ -200,7 +263,7 @@ def generate_source(sm) -> str:
         return ls
 
     src += _function("mass_bias_into", ["q", "dq", "p", "D", "h"],
-                     _body([sm.D[i, j] for i, j in upper] + h, _unpack(sm, True), emit_into, pr))
+                     _body([sm.D[i, j] for i, j in upper] + h, _unpack(sm, True), emit_into, pr, sm))
 
     # forward dynamics: scalars D_i_j (i >= j), f_i = (B u - h)_i, then Cholesky.
     lower = [(i, j) for i in range(n) for j in range(i + 1)]
@@ -219,28 +282,28 @@ def generate_source(sm) -> str:
     fd_header = _unpack(sm, True) + [f"_u{k} = u[{k}]" for k in range(sm.B.shape[1])]
     fd_exprs = [sm.D[i, j] for i, j in lower] + [Bu[k] - h[k] for k in range(n)]
     src += _function("forward_dynamics_into", ["q", "dq", "u", "p", "out"],
-                     _body(fd_exprs, fd_header, emit_fd, pr))
+                     _body(fd_exprs, fd_header, emit_fd, pr, sm))
     src += _function("forward_dynamics", ["q", "dq", "u", "p"],
                      [f"out = np.empty({n})", "forward_dynamics_into(q, dq, u, p, out)"], "out")
 
     src += _function("kinetic_energy", ["q", "dq", "p"],
-                     _body([sm.K], _unpack(sm, True), lambda v: [f"K = {v[0]}"], pr), "K")
+                     _body([sm.K], _unpack(sm, True), lambda v: [f"K = {v[0]}"], pr, sm), "K")
     src += _function("potential_energy", ["q", "p"],
-                     _body([sm.P], _unpack(sm, False), lambda v: [f"P = {v[0]}"], pr), "P")
+                     _body([sm.P], _unpack(sm, False), lambda v: [f"P = {v[0]}"], pr, sm), "P")
     jp = [e for pt in sm.joints for e in pt]
     src += _function("joint_positions", ["q", "p"],
-                     _body(jp, _unpack(sm, False), emit_mat("X", n + 1, 2), pr), "X")
+                     _body(jp, _unpack(sm, False), emit_mat("X", n + 1, 2), pr, sm), "X")
     cp = [e for pt in sm.coms_xy for e in pt]
     src += _function("com_positions", ["q", "p"],
-                     _body(cp, _unpack(sm, False), emit_mat("X", n, 2), pr), "X")
+                     _body(cp, _unpack(sm, False), emit_mat("X", n, 2), pr, sm), "X")
     src += _function("foot_position", ["q", "p"],
-                     _body(list(sm.foot), _unpack(sm, False), emit_vec("X", 2), pr), "X")
+                     _body(list(sm.foot), _unpack(sm, False), emit_vec("X", 2), pr, sm), "X")
     Jf = sm.foot_jacobian
     src += _function("foot_jacobian", ["q", "p"],
-                     _body(list(Jf), _unpack(sm, False), emit_mat("J", 2, n), pr), "J")
+                     _body(list(Jf), _unpack(sm, False), emit_mat("J", 2, n), pr, sm), "J")
     vf = list(Jf * sp.Matrix(sm.dq))
     src += _function("foot_velocity", ["q", "dq", "p"],
-                     _body(vf, _unpack(sm, True), emit_vec("V", 2), pr), "V")
+                     _body(vf, _unpack(sm, True), emit_vec("V", 2), pr, sm), "V")
     return "\n".join(src) + "\n"
 
 

@@ -80,7 +80,7 @@ _P = np.array([
 ])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def control(x, pc, idx, k1, k2, br, nbr, cf, D, h, phi, dphi, ddphi, tau, w):
     """Three- (or k-) constraint feedback linearization, thesis (4.3)-(4.9).
 
@@ -115,7 +115,7 @@ def control(x, pc, idx, k1, k2, br, nbr, cf, D, h, phi, dphi, ddphi, tau, w):
     return den
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _plant_from(D, h, idx, tau, L, f, acc):
     """acc = D^-1 (B tau - h) by Cholesky, for a plant whose D, h are already evaluated."""
     n = D.shape[0]
@@ -145,7 +145,7 @@ def _plant_from(D, h, idx, tau, L, f, acc):
         acc[i] = s / L[i, i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rhs(x, pp, pc, same, idx, k1, k2, br, nbr, cf, sing_tol, S, phi, dphi, ddphi, tau, w, out):
     """x' = f(x) of the closed loop; returns False where the controller is singular.
 
@@ -172,7 +172,7 @@ def rhs(x, pp, pc, same, idx, k1, k2, br, nbr, cf, sing_tol, S, phi, dphi, ddphi
     return ok
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def guards(x, pp, cfg, g):
     """Values of the guard functions at state x (see G_*)."""
     n = N
@@ -190,7 +190,7 @@ def guards(x, pp, cfg, g):
     return foot[0]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _interp(x0, hstep, K, s, out):
     m = x0.shape[0]
     s2 = s * s
@@ -203,7 +203,7 @@ def _interp(x0, hstep, K, s, out):
         out[i] = x0[i] + hstep * acc
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _locate(gi, x0, hstep, K, pp, cfg, g0):
     """Root in s of guard gi on the dense output over the step (Illinois, ~1e-15 in s)."""
     m = x0.shape[0]
@@ -243,7 +243,7 @@ def _locate(gi, x0, hstep, K, pp, cfg, g0):
     return c
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def simulate(x0, t_max, rtol, atol, h_init, h_max, pp, pc, same, idx, k1, k2, br, nbr, cf, cfg,
              max_points, max_events):
     """Integrate one step. Returns (n_points, T, X, status, n_events, EC, ET, EX, stats)."""
@@ -473,7 +473,7 @@ def simulate(x0, t_max, rtol, atol, h_init, h_max, pp, pc, same, idx, k1, k2, br
     return npts, T, X, status, nev, EC, ET, EX, stats
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def torques_along(X, npts, pc, idx, k1, k2, br, nbr, cf):
     """Controller torques (k, npts) and decoupling term (npts,) at stored states."""
     n = N

@@ -68,8 +68,8 @@ class Gains:
     def resized(self, k: int) -> "Gains":
         if len(self.k1) == k:
             return self
-        if len(self.k1) == 1:
-            return Gains(self.k1 * k, self.k2 * k)
+        if len(set(self.k1)) == 1 and len(set(self.k2)) == 1:   # the same gain for every joint
+            return Gains(self.k1[:1] * k, self.k2[:1] * k)
         raise ParameterError(f"gains have {len(self.k1)} entries but there are {k} constraints")
 
 

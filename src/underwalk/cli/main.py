@@ -42,6 +42,57 @@ def _robot_parts(args) -> int:
     return 0
 
 
+def _simulate(args) -> int:
+    import json
+    import statistics
+    import time
+
+    from ..sim.io import save_run, to_jsonable
+    from ..sim.scenario import load_scenario
+
+    sc = load_scenario(args.scenario)
+    overrides = {}
+    if args.no_strike:
+        overrides = {"foot_strike": False, "scuff": "continue"}
+    if args.omega is not None:
+        sc = sc.with_changes(control={"omega": args.omega, "zeta": args.zeta})
+    run = sc.prepare(dq1=args.dq1, gain=args.gain, t_max=args.t_max, stop_overrides=overrides)
+    result = run()                      # compiles on the first call
+    times = []
+    for _ in range(max(1, args.repeat)):
+        t0 = time.perf_counter()
+        result = run()
+        times.append(time.perf_counter() - t0)
+    summary = result.summary()
+    summary["wall_time_s"] = statistics.median(times)
+    summary["repeat"] = max(1, args.repeat)
+    if args.out:
+        paths = save_run(result, args.out, figures=not args.no_figures, animation=not args.no_figures)
+        summary["files"] = [str(p) for p in paths]
+    if args.json:
+        print(json.dumps(to_jsonable(summary)))
+    else:
+        m = summary
+        print(f"{result.label}: {result.status}: {result.message}")
+        print(f"  step length {m['step_length']:.4f} m, duration {m['t_end']:.4f} s,"
+              f" min clearance {m['min_clearance'] if m['min_clearance'] is None else round(m['min_clearance'] * 1e3, 3)} mm")
+        if m["misalignment"]:
+            print("  end misalignment [rad]: " + ", ".join(f"{k} {v:+.4f}" for k, v in m["misalignment"].items()))
+        print("  peak torque [N m]: " + ", ".join(f"{k} {v:.3f}" for k, v in m["peak_torque"].items())
+              + f"; effort {m['effort']:.4g} N^2 m^2 s")
+        print(f"  wall time {summary['wall_time_s'] * 1e3:.3f} ms (median of {summary['repeat']})")
+        if args.out:
+            print(f"  wrote {len(summary['files'])} files to {args.out}")
+    return 0
+
+
+def _reproduce(args) -> int:
+    from ..report import reproduce
+
+    reproduce(args.out, resume=not args.fresh, animation=not args.no_animation)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="underwalk", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -57,6 +108,27 @@ def build_parser() -> argparse.ArgumentParser:
     parts.add_argument("name", help="four-link-ctu")
     parts.add_argument("--file", help="a parts TOML file instead of the shipped one")
     parts.set_defaults(func=_robot_parts)
+
+    sim = sub.add_parser("simulate", help="simulate one step of a scenario")
+    sim.add_argument("scenario", help="a shipped scenario name (thesis-lagrange4, ...) or a TOML file")
+    sim.add_argument("--dq1", type=float, help="initial dq1 [rad/s] (thesis scenarios: 1.5)")
+    sim.add_argument("--gain", type=float, help="the thesis's gain K: k1 = k2 = K (thesis scenarios: 100)")
+    sim.add_argument("--omega", type=float, help="pole placement instead: natural frequency [rad/s]")
+    sim.add_argument("--zeta", type=float, default=1.0, help="pole placement damping (default 1)")
+    sim.add_argument("--t-max", type=float, dest="t_max", help="time limit [s]")
+    sim.add_argument("--no-strike", action="store_true",
+                     help="remove the stop by position (foot strikes and scuffs are only reported)")
+    sim.add_argument("--out", help="write trajectory.csv/.npz, summary.json, plots and animation here")
+    sim.add_argument("--no-figures", action="store_true", help="with --out: trajectory files only")
+    sim.add_argument("--json", action="store_true", help="print one JSON object")
+    sim.add_argument("--repeat", type=int, default=1, help="time N runs after compilation (median)")
+    sim.set_defaults(func=_simulate)
+
+    rep = sub.add_parser("reproduce", help="run the thesis experiments (4.1.1, 4.2) and write the report")
+    rep.add_argument("--out", default="report", help="output directory (default: report)")
+    rep.add_argument("--fresh", action="store_true", help="recompute every run (default: resume)")
+    rep.add_argument("--no-animation", action="store_true", help="skip the GIF")
+    rep.set_defaults(func=_reproduce)
     return parser
 
 

@@ -191,7 +191,12 @@ class Scenario:
         -------
         StepResult
         """
-        from .simulate import Gains, StopRule, project_velocities, simulate_step
+        return self.prepare(dq1, gain, t_max, stop_overrides, label, **kwargs)()
+
+    def prepare(self, dq1: float | None = None, gain: float | None = None, t_max: float | None = None,
+                stop_overrides: dict | None = None, label: str | None = None, **kwargs):
+        """A zero-argument callable that runs the scenario (prepared once, for repeated timing)."""
+        from .simulate import Gains, Simulator, StopRule, project_velocities
 
         d = self.data
         model = self.robot()
@@ -228,8 +233,19 @@ class Scenario:
         run.update(kwargs)
         target = d.get("target", {}).get("end")
         if label is None:
-            label = f"{self.name} dq1={dq0[0]:g} gain={gains.k1[0]:g}"
-        return simulate_step(model, cset, q0, dq0, gains, stop, target_end=target, label=label, **run)
+            if "omega" in ctl and gain is None:
+                label = f"{self.name} dq1={dq0[0]:g} omega={ctl['omega']:g} zeta={ctl.get('zeta', 1.0):g}"
+            else:
+                label = f"{self.name} dq1={dq0[0]:g} gain={gains.k1[0]:g}"
+        try:
+            sim = Simulator(model, cset, gains, stop, **run)
+        except TypeError as exc:
+            raise ConfigError(f"{self.source}: [run]: {exc}") from None
+
+        def go():
+            return sim.run(q0, dq0, target_end=target, label=label)
+
+        return go
 
     def to_toml(self) -> str:
         """The scenario as TOML text (round-trips through :func:`load_scenario`)."""

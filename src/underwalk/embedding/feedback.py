@@ -26,15 +26,21 @@ algebraic Riccati equation of the frozen ``A(t_f)`` (so the gain does not
 collapse near the horizon) with ``t_f`` the end of the reference
 (``Reference.t_valid``); past ``t_f`` the gain is held.
 
-Default weights: ``Q = diag(omega^8 d11bar(q2_start)^2, 0, 0, 0)``,
-``R = 1``. For the frozen chain ``e1 <- e2 <- e3 <- e4 <- w`` with gain
-``mu2`` this LQR puts the closed-loop poles on the 4th-order Butterworth
-pattern of radius ``omega`` (slowest decay rate ``0.38 omega``); the
-time-varying ``mu`` move them a little. ``omega = 60 rad/s`` (decay time
-constant about 40 ms against a 0.24 s step) is the default.
+Default weights (Bryson's rule): ``Q = diag(1/s1^2, 1/s2^2, 1/s3^2, 0)``,
+``R = 1/sw^2`` with the tolerated sizes ``s1 = 0.003 rad`` (phase ``xi1``),
+``s2 = 0.01 kg m^2/s`` (angular momentum, about 1.5 % of ``xi2(0)``),
+``s3 = 0.1 N m`` (``g M x_com``: a centre-of-mass offset of 6 mm), ``e4``
+unweighted, and ``sw = 100 N m/s^2`` (``w2 = g M x_com''``: a centre-of-mass
+acceleration of 6 m/s^2). This was chosen from a perturbation study
+(docs/embedding.md): weighting the phase ``e1`` alone leaves a slow
+closed-loop pole near the transmission zero ``-mu2/mu3`` of (4.14) (the
+frozen-time zero runs from -7.7 1/s at the start to +4.6 1/s late in the
+step) and lets the hip swing far to shift the centre of mass, because the
+map ``(q1, q2) -> (xi1, xi3)`` is badly conditioned early in the step
+(``det = det beta = -0.23`` at (4.27), against -1.04 at the end).
 
 Knees: ``w3 = -Kp xi5 - Kd xi6``, ``w4 = -Kp xi7 - Kd xi8`` with
-``Kp = omega_k^2``, ``Kd = 2 zeta_k omega_k`` (default 60 rad/s, 1.0): exact
+``Kp = omega_k^2``, ``Kd = 2 zeta_k omega_k`` (default 40 rad/s, 1.0): exact
 second-order error dynamics, because (4.23) realizes ``w`` exactly.
 """
 
@@ -50,7 +56,7 @@ from scipy.linalg import solve_continuous_are
 from ..errors import ParameterError
 from .reference import Reference
 
-__all__ = ["TrackingFeedback", "KneeGains", "lqr_feedback"]
+__all__ = ["TrackingFeedback", "KneeGains", "lqr_feedback", "DEFAULT_SCALES", "DEFAULT_W_SCALE"]
 
 _B = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -62,8 +68,8 @@ class KneeGains:
     Use :meth:`poles` for a natural frequency [rad/s] and damping.
     """
 
-    kp: float = 3600.0
-    kd: float = 120.0
+    kp: float = 1600.0
+    kd: float = 80.0
 
     def __post_init__(self) -> None:
         for nm in ("kp", "kd"):
@@ -108,15 +114,12 @@ class TrackingFeedback:
     R : float
     t_final : float
         Horizon of the Riccati solution [s]; the gain is held after it.
-    omega : float or None
-        The design radius when the defaults were used [rad/s].
     """
 
     reference: Reference
     Q: np.ndarray
     R: float
     t_final: float
-    omega: float | None = None
     _P: object = field(repr=False, default=None)
     _grid: np.ndarray = field(repr=False, default=None)
     _K: np.ndarray = field(repr=False, default=None)
@@ -144,35 +147,53 @@ class TrackingFeedback:
         return self.A(t) - np.outer(_B, self.gain(t))
 
 
-def lqr_feedback(reference: Reference, *, omega: float = 60.0, Q=None, R: float = 1.0,
-                 grid_points: int = 2001) -> TrackingFeedback:
+#: Default Bryson scales of (e1, e2, e3, e4) (None: unweighted) and of w2 (module docstring).
+DEFAULT_SCALES = (0.003, 0.01, 0.1, None)
+DEFAULT_W_SCALE = 100.0
+
+
+def lqr_feedback(reference: Reference, *, scales=DEFAULT_SCALES, w_scale: float = DEFAULT_W_SCALE, Q=None,
+                 R: float | None = None, grid_points: int = 2001) -> TrackingFeedback:
     """Time-varying LQR for (4.14) along ``reference`` (module docstring).
 
     Parameters
     ----------
     reference : Reference
-    omega : float, keyword-only
-        Butterworth radius of the default weights [rad/s] (ignored when ``Q``
-        is given).
+    scales : sequence of 4 (float or None), keyword-only
+        Bryson scales of ``e1 .. e4`` [rad, kg m^2/s, N m, N m/s]; ``None``
+        leaves a component unweighted. Ignored when ``Q`` is given.
+    w_scale : float
+        Bryson scale of ``w2`` [N m/s^2]: ``R = 1 / w_scale^2`` (ignored when
+        ``R`` is given).
     Q : array (4, 4), optional
         State weight (symmetric, positive semidefinite).
-    R : float
+    R : float, optional
         Input weight, > 0.
     grid_points : int
         The gain is tabulated on this many points of ``[0, t_final]`` and
-        interpolated linearly (the Riccati solution is smooth; the tabulation
-        error is below 1e-6 relative at the default).
+        interpolated linearly (the Riccati solution is smooth).
     """
     if Q is None:
-        if not omega > 0:
-            raise ParameterError(f"omega = {omega!r} rad/s: must be > 0")
-        d11 = float(reference.coords.d11bar(reference.q_start[1]))
-        Q = np.diag([omega ** 8 * d11 ** 2 * R, 0.0, 0.0, 0.0])
+        sc = list(scales)
+        if len(sc) != 4:
+            raise ParameterError(f"scales = {scales!r}: needs 4 entries (None for unweighted)")
+        diag = []
+        for i, v in enumerate(sc):
+            if v is None:
+                diag.append(0.0)
+            elif not (math.isfinite(v) and v > 0):
+                raise ParameterError(f"scales[{i}] = {v!r}: must be > 0 or None")
+            else:
+                diag.append(1.0 / v ** 2)
+        Q = np.diag(diag)
     else:
-        omega = None
         Q = np.asarray(Q, dtype=float)
         if Q.shape != (4, 4) or not np.allclose(Q, Q.T) or np.linalg.eigvalsh(Q).min() < -1e-12 * abs(Q).max():
             raise ParameterError("Q must be a symmetric positive semidefinite (4, 4) matrix")
+    if R is None:
+        if not (math.isfinite(w_scale) and w_scale > 0):
+            raise ParameterError(f"w_scale = {w_scale!r}: must be > 0")
+        R = 1.0 / w_scale ** 2
     if not R > 0:
         raise ParameterError(f"R = {R!r}: must be > 0")
     tf = reference.t_valid
@@ -193,4 +214,4 @@ def lqr_feedback(reference: Reference, *, omega: float = 60.0, Q=None, R: float 
         raise ParameterError(f"lqr_feedback: the Riccati equation failed to integrate: {sol.message}")
     grid = np.linspace(0.0, tf, int(grid_points))
     K = np.array([(sol.sol(tf - t).reshape(4, 4) @ _B) / R for t in grid])
-    return TrackingFeedback(reference, Q, float(R), tf, omega, sol.sol, grid, K)
+    return TrackingFeedback(reference, Q, float(R), tf, sol.sol, grid, K)

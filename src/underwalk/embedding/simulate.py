@@ -103,7 +103,7 @@ def _message(status, t, info, t_max, d):
 
 def simulate_embedding(controller: EmbeddingController, q0, dq0, *, plant=None, t_max: float = 0.5,
                        strike_distance: float = 0.05, strike_tolerance: float = 0.0, hip_min: float = 0.3,
-                       max_velocity: float = 200.0, singular_tol: float = 1e-6, rtol: float = 1e-9,
+                       max_velocity: float = 200.0, singular_tol: float = 0.02, rtol: float = 1e-9,
                        atol: float = 1e-9, max_step: float = 1e-3, target_end=None, label: str = "",
                        options: dict | None = None) -> EmbeddingResult:
     """One step of the full 4-link plant under ``controller`` from ``(q0, dq0)``.
@@ -125,7 +125,9 @@ def simulate_embedding(controller: EmbeddingController, q0, dq0, *, plant=None, 
     max_velocity : float
         ``diverged`` when any ``|dq|`` exceeds it [rad/s].
     singular_tol : float
-        ``singular`` when ``|det beta| < singular_tol`` [N m/rad].
+        ``singular`` when ``|det beta| < singular_tol`` [N m/rad] (along the
+        nominal step ``det beta`` runs from -0.23 to -1.04; the torque grows
+        like ``1 / det beta``).
     rtol, atol, max_step : float
         DOP853 tolerances and largest step [s].
     target_end : array (4,), optional

@@ -10,7 +10,7 @@ from numba import njit
 __all__ = ["eval_packed"]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def eval_packed(breaks, nbreaks, coefs, q1, phi, dphi, ddphi):
     """Fill ``Phi``, ``Phi'``, ``Phi''`` of all packed constraints at one phase ``q1``.
 

@@ -50,7 +50,7 @@ from pathlib import Path
 
 __all__ = ["cache_dir", "structure_key", "load_kernels", "generate_source"]
 
-CODEGEN_VERSION = "3"
+CODEGEN_VERSION = "4"
 _HERE = Path(__file__).resolve().parent
 
 
@@ -176,7 +176,10 @@ def _unpack(sm, with_dq):
 
 
 def _function(name, args, lines, ret=None):
-    out = ["", "", "@njit(cache=True, error_model=\"numpy\")", f"def {name}({', '.join(args)}):"]
+    # the *_into kernels are called from compiled loops: inline them there (no call
+    # boundary, so no reference counting of the array arguments on every call)
+    inline = ', inline="always"' if name.endswith("_into") else ""
+    out = ["", "", f"@njit(cache=True, error_model=\"numpy\"{inline})", f"def {name}({', '.join(args)}):"]
     out += ["    " + ln for ln in lines]
     if ret is not None:
         out.append(f"    return {ret}")

@@ -80,7 +80,7 @@ _P = np.array([
 ])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def control(x, pc, idx, k1, k2, br, nbr, cf, D, h, phi, dphi, ddphi, tau, w):
     """Three- (or k-) constraint feedback linearization, thesis (4.3)-(4.9).
 
@@ -115,7 +115,7 @@ def control(x, pc, idx, k1, k2, br, nbr, cf, D, h, phi, dphi, ddphi, tau, w):
     return den
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _plant_from(D, h, idx, tau, L, f, acc):
     """acc = D^-1 (B tau - h) by Cholesky, for a plant whose D, h are already evaluated."""
     n = D.shape[0]

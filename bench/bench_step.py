@@ -88,7 +88,7 @@ def main(argv=None):
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     from underwalk.sim.scenario import load_scenario
-    from underwalk.sim.simulate import Simulator, StopRule
+    from underwalk.sim.simulate import Gains, Simulator, StopRule
 
     sc = load_scenario("thesis-lagrange4")
     model, cset = sc.robot(), sc.constraints()
@@ -96,10 +96,10 @@ def main(argv=None):
     dq0 = np.array(sc.data["initial"]["dq"])
     go = sc.prepare(dq1=1.5, gain=100.0)
     res = go()
-    sim = Simulator(model, cset, res.options and __import__("underwalk").sim.simulate.Gains.thesis(100.0),
-                    StopRule(**sc.data["stop"]), t_max=0.25)
+    sim = Simulator(model, cset, Gains.thesis(100.0), StopRule(**sc.data["stop"]), t_max=0.25)
     x0 = np.r_[q0, dq0]
-    quiet = Simulator(model, cset, __import__("underwalk").sim.simulate.Gains.thesis(100.0),
+    # the same integration to the same end time with every event switched off
+    quiet = Simulator(model, cset, Gains.thesis(100.0),
                       StopRule(foot_strike=False, scuff="ignore", q1_reverse=False), t_max=res.t_end)
 
     naive = naive_setup(model, cset, q0, dq0, 100.0)

@@ -241,6 +241,10 @@ class Scenario:
             sim = Simulator(model, cset, gains, stop, **run)
         except TypeError as exc:
             raise ConfigError(f"{self.source}: [run]: {exc}") from None
+        except ConfigError:
+            raise
+        except UnderwalkError as exc:
+            raise ConfigError(f"{self.source}: {exc}") from None
 
         def go():
             return sim.run(q0, dq0, target_end=target, label=label)

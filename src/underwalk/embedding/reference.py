@@ -190,6 +190,31 @@ def _integrate(coords: EmbeddingCoordinates, y0, xi0, xi4, t_end, dense=False, r
                      dense_output=dense, events=(singular, out_of_range))
 
 
+def _first_root(f, grid):
+    """First root of ``f`` along ``grid``: a sign change between finite neighbours, or between a finite
+    value and the edge of a region where ``f`` is nan (the edge found by bisection)."""
+    vals = np.array([f(g) for g in grid])
+    for a, b, fa, fb in zip(grid[:-1], grid[1:], vals[:-1], vals[1:]):
+        if np.isfinite(fa) and np.isfinite(fb):
+            if fa * fb <= 0:
+                return brentq(f, a, b, xtol=1e-14, rtol=1e-13, maxiter=200), (float(a), float(b)), vals
+            continue
+        if np.isfinite(fa) == np.isfinite(fb):
+            continue
+        good, bad, fg = (a, b, fa) if np.isfinite(fa) else (b, a, fb)
+        for _ in range(40):                       # the finite point nearest the nan region
+            mid = 0.5 * (good + bad)
+            fm = f(mid)
+            if np.isfinite(fm):
+                if fm * fg <= 0:
+                    lo, hi = sorted((good, mid))
+                    return brentq(f, lo, hi, xtol=1e-14, rtol=1e-13, maxiter=200), (float(lo), float(hi)), vals
+                good = mid
+            else:
+                bad = mid
+    return None, None, vals
+
+
 def pseudo_passive_reference(coords: EmbeddingCoordinates, q_start=START_POSTURE, q_end=END_POSTURE, *,
                              T: float | None = None, dq1: float | None = None, dq2: float | None = None,
                              xi2: float | None = None, T_bracket=(0.04, 0.6), extend: float = 0.5,
@@ -271,7 +296,7 @@ def pseudo_passive_reference(coords: EmbeddingCoordinates, q_start=START_POSTURE
         if not value > 0:
             raise ParameterError(f"T = {value!r} s: must be > 0")
         # xi2(0) range: from a standstill-ish momentum to a fast one; xi1(T) grows with xi2(0)
-        grid = np.linspace(-0.5, 2.0, 26) * d11s * 3.0
+        grid = np.linspace(0.0, 2.0, 41) * d11s * 3.0
         var = "xi2(0)"
     else:
         lo, hi = (float(v) for v in T_bracket)
@@ -279,17 +304,12 @@ def pseudo_passive_reference(coords: EmbeddingCoordinates, q_start=START_POSTURE
             raise ParameterError(f"T_bracket = {T_bracket!r}: needs 0 < lo < hi [s]")
         grid = np.geomspace(lo, hi, 41)
         var = "T"
-    res = np.array([residual(g) for g in grid])
-    root = None
-    for a, b, ra, rb in zip(grid[:-1], grid[1:], res[:-1], res[1:]):
-        if np.isfinite(ra) and np.isfinite(rb) and ra * rb <= 0:
-            root = brentq(residual, a, b, xtol=1e-14, rtol=1e-13, maxiter=200)
-            bracket = (float(a), float(b))
-            break
+    root, bracket, res = _first_root(residual, grid)
     if root is None:
         pairs = ", ".join(f"{g:.4g}: {r:.3g}" for g, r in zip(grid, res))
         raise ParameterError(f"pseudo_passive_reference: the shooting residual xi1(T) - xi1_end has no sign change"
-                             f" over {var} ({pairs}); change the condition {which} = {value:g} or the bracket")
+                             f" over {var} ({pairs}; nan: the reference ODE turned singular before T); change the"
+                             f" condition {which} = {value:g} or the bracket")
     Tt, xi0, x4 = setup(root)
     sol = _integrate(coords, y0, xi0, x4, Tt * (1 + extend), dense=True, rtol=rtol)
     t_valid = float(sol.t[-1])

@@ -14,7 +14,7 @@ guard           crossing                                                        
 strike          swing-foot height - strike_tolerance, downward, foot x >= d       ``foot_strike``
 ground          swing-foot height, downward, foot x < d                           ``scuff``
 hip             hip height - hip_min, downward                                    ``fall``
-decoupling      ``det beta`` of (4.21) changes sign or ``|det beta| < tol``       ``singular``
+decoupling      ``|det beta| - singular_tol`` of (4.21), downward                  ``singular``
 ==============  ================================================================  ===============
 
 plus ``diverged`` (non-finite state or torque, ``|dq| > max_velocity``, or
@@ -96,8 +96,8 @@ def _message(status, t, info, t_max, d):
     if status == "time_limit":
         return f"time limit t_max = {t_max:g} s reached before the step ended; try a larger t_max"
     if status == "singular":
-        return (f"det beta of (4.21) vanished at t = {t:.6f} s: the output xi4 cannot be controlled there"
-                " (the torque law (4.23) is singular)")
+        return (f"|det beta| of (4.21) fell below singular_tol = {info:g} N m/rad at t = {t:.6f} s: the output"
+                " xi4 can hardly be controlled there (the torque law (4.23) is near-singular)")
     return f"diverged at t = {t:.6f} s: {info}; try smaller gains or tolerances"
 
 
@@ -172,14 +172,14 @@ def simulate_embedding(controller: EmbeddingController, q0, dq0, *, plant=None, 
 
     tau_s, xi_s, xr_s, w_s = np.empty(3), np.empty(8), np.empty(4), np.empty(3)
 
-    def det_beta(t, x):
-        return ek.control(t, x, pc, *args, tau_s, xi_s, xr_s, w_s)
+    def det_margin(t, x):
+        return abs(ek.control(t, x, pc, *args, tau_s, xi_s, xr_s, w_s)) - singular_tol
 
     guards = {
         "strike": lambda t, x: foot(x)[1] - strike_tolerance,
         "ground": lambda t, x: foot(x)[1],
         "hip": lambda t, x: hip(x) - hip_min,
-        "decoupling": det_beta,
+        "decoupling": det_margin,
     }
 
     def fires(name, t, x, before, after):
@@ -194,7 +194,7 @@ def simulate_embedding(controller: EmbeddingController, q0, dq0, *, plant=None, 
             return None
         if name == "hip":
             return "fall" if before > 0 >= after else None
-        return "singular" if before * after <= 0 else None
+        return "singular" if before > 0 >= after else None
 
     T = [0.0]
     X = [x0.copy()]
@@ -202,8 +202,8 @@ def simulate_embedding(controller: EmbeddingController, q0, dq0, *, plant=None, 
     status = None
     info = ""
     g_prev = {k: g(0.0, x0) for k, g in guards.items()}
-    if abs(g_prev["decoupling"]) < singular_tol:
-        status, info = "singular", ""
+    if g_prev["decoupling"] <= 0:
+        status, info = "singular", singular_tol
     solver = DOP853(rhs, 0.0, x0, t_max, max_step=max_step, rtol=rtol, atol=atol)
     while status is None:
         msg = solver.step()
@@ -219,16 +219,12 @@ def simulate_embedding(controller: EmbeddingController, q0, dq0, *, plant=None, 
         hits = []
         for name, g in guards.items():
             a, b = g_prev[name], g_now[name]
-            crossed = (a > 0 >= b) or (name == "decoupling" and (a * b <= 0 or abs(b) < singular_tol))
-            if not crossed:
+            if not a > 0 >= b:
                 continue
-            if name == "decoupling" and a * b > 0:
+            try:
+                ts = brentq(lambda s: g(s, dense(s)), solver.t_old, t, xtol=1e-14, rtol=1e-14)
+            except ValueError:
                 ts = t
-            else:
-                try:
-                    ts = brentq(lambda s: g(s, dense(s)), solver.t_old, t, xtol=1e-14, rtol=1e-14)
-                except ValueError:
-                    ts = t
             xs = dense(ts)
             st = fires(name, ts, xs, a, b)
             if st is not None:
@@ -241,6 +237,8 @@ def simulate_embedding(controller: EmbeddingController, q0, dq0, *, plant=None, 
             events.append(Event(st if st != "fall" else "fall_hip", float(ts), xs.copy()))
             if st == "fall":
                 info = hip_min
+            elif st == "singular":
+                info = singular_tol
             break
         T.append(t)
         X.append(x)

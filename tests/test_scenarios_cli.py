@@ -146,3 +146,11 @@ def test_reproduce_writes_report_and_resumes(tmp_path, capsys):
     capsys.readouterr()
     assert main(["reproduce", "--out", str(out), "--no-animation"]) == 0
     assert f"resumed {n_runs - 5} of {n_runs}" in capsys.readouterr().out
+
+
+def test_check_command(capsys):
+    assert main(["check", "thesis-lagrange"]) == 1          # the figure 4.19 problem, found before simulating
+    out = capsys.readouterr().out
+    assert "below ground" in out and "scuff" in out
+    assert main(["check", "thesis-lagrange4"]) == 0
+    assert "problems: none" in capsys.readouterr().out

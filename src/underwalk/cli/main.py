@@ -86,6 +86,22 @@ def _simulate(args) -> int:
     return 0
 
 
+def _check(args) -> int:
+    from ..constraints import check
+    from ..sim.scenario import load_scenario
+
+    sc = load_scenario(args.scenario)
+    model, cset = sc.robot(), sc.constraints()
+    q1_start = sc.data.get("initial", {}).get("q", [cset.domain[0]])[0]
+    target = sc.data.get("target", {}).get("end")
+    q1_end = args.q1_end if args.q1_end is not None else (target[0] if target else cset.domain[1])
+    dist = sc.data.get("stop", {}).get("strike_distance", 0.05)
+    report = check(model, cset, q1_start, q1_end, strike_distance=dist)
+    print(f"{sc.name}: constraints {cset.name!r} over q1 = {q1_start:g} -> {q1_end:g} rad")
+    print(report.summary())
+    return 0 if report.ok else 1
+
+
 def _reproduce(args) -> int:
     from ..report import reproduce
 
@@ -123,6 +139,12 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--json", action="store_true", help="print one JSON object")
     sim.add_argument("--repeat", type=int, default=1, help="time N runs after compilation (median)")
     sim.set_defaults(func=_simulate)
+
+    chk = sub.add_parser("check", help="check a scenario's constraints before simulating"
+                         " (foot clearance, singular controller)")
+    chk.add_argument("scenario", help="a shipped scenario name or a TOML file")
+    chk.add_argument("--q1-end", type=float, dest="q1_end", help="end of the phase (default: the target end posture)")
+    chk.set_defaults(func=_check)
 
     rep = sub.add_parser("reproduce", help="run the thesis experiments (4.1.1, 4.2) and write the report")
     rep.add_argument("--out", default="report", help="output directory (default: report)")

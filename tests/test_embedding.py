@@ -17,7 +17,6 @@ from scipy.integrate import solve_ivp
 
 import underwalk.embedding as em
 from underwalk import constraints as C
-from underwalk import robots
 from underwalk.errors import ParameterError
 from underwalk.sim.simulate import Gains, StopRule, simulate_step
 

@@ -17,6 +17,8 @@ label="thesis-embedding", **options)``
     The assembled :class:`EmbeddingController` (cached for the defaults).
 ``refit_constraints(result, degrees=(6, 5, 5))`` / ``compare_refit(refit, ...)``
     The regression approach (4.24)-(4.26) redone on the embedding's step.
+``compare_methods(result, ...)``
+    The embedding beside three-constraint steps (thesis 4.3).
 Building blocks: ``design_knees`` / ``KneeConstraints`` (knees.py),
 ``EmbeddingCoordinates`` (coordinates.py), ``pseudo_passive_reference`` /
 ``Reference`` (reference.py), ``lqr_feedback`` / ``TrackingFeedback`` /
@@ -33,12 +35,12 @@ from .coordinates import XI_NAMES, EmbeddingCoordinates
 from .feedback import DEFAULT_SCALES, DEFAULT_W_SCALE, KneeGains, TrackingFeedback, lqr_feedback
 from .knees import END_POSTURE, START_POSTURE, START_VELOCITY, KneeConstraints, design_knees
 from .reference import Reference, pseudo_passive_reference
-from .refit import compare_refit, refit_constraints
+from .refit import compare_methods, compare_refit, refit_constraints
 from .run import TARGET_END, build_controller, run_embedding
 from .simulate import ERROR_NAMES, EmbeddingResult, simulate_embedding
 
 __all__ = [
-    "run_embedding", "build_controller", "refit_constraints", "compare_refit",
+    "run_embedding", "build_controller", "refit_constraints", "compare_refit", "compare_methods",
     "design_knees", "KneeConstraints", "EmbeddingCoordinates", "XI_NAMES",
     "pseudo_passive_reference", "Reference", "lqr_feedback", "TrackingFeedback", "KneeGains",
     "DEFAULT_SCALES", "DEFAULT_W_SCALE", "EmbeddingController", "ControlTerms",

@@ -226,11 +226,10 @@ class EmbeddingCoordinates:
         out[1] = D[0] @ ddq + (Cm + Cm.T)[0] @ dq
         out[2] = -dG1 @ dq
         out[3] = -dG1 @ ddq - dq @ HG1 @ dq
-        out[4] = out5 = dq[2] - dphi[0] * dq[1]
+        out[4] = dq[2] - dphi[0] * dq[1]
         out[5] = ddq[2] - dphi[0] * ddq[1] - ddphi[0] * dq[1] ** 2
         out[6] = dq[3] - dphi[1] * dq[1]
         out[7] = ddq[3] - dphi[1] * ddq[1] - ddphi[1] * dq[1] ** 2
-        del out5
         return out
 
     # ------------------------------------------------------------------ linearizing output and torque
@@ -268,7 +267,8 @@ class EmbeddingCoordinates:
         """``det beta(q)`` of (4.21) [N m/rad]: where it vanishes the output ``xi4`` cannot be controlled."""
         q = _vec(q, 4, "q")
         beta, _, _, _ = self.decompose(q, np.zeros(4))
-        return float(beta[0, 0] + beta[0, 1] * beta[1, 0] * -1.0 + beta[0, 2] * beta[2, 0] * -1.0)
+        # beta = [[b1, b2, b3], [-Phi3', 1, 0], [-Phi4', 0, 1]]: det = b1 + b2 Phi3' + b3 Phi4'
+        return float(beta[0, 0] - beta[0, 1] * beta[1, 0] - beta[0, 2] * beta[2, 0])
 
     def torque(self, q, dq, w) -> np.ndarray:
         """Motor torques ``(tau2, tau3, tau4)`` realizing ``w = (w2, w3, w4)`` (thesis 4.23, corrected), (3,) [N m]."""

@@ -8,7 +8,8 @@ the coefficients (4.24)-(4.26) (:func:`underwalk.constraints.preset`
 returns a :class:`~underwalk.constraints.ConstraintSet` that
 :func:`underwalk.sim.simulate.simulate_step` runs (the three-constraint
 controller of 4.1.1). :func:`compare_refit` sets the refit against the
-printed polynomials.
+printed polynomials; :func:`compare_methods` sets the embedding's step beside
+three-constraint steps (thesis 4.3).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 from ..constraints import ConstraintSet, fit_polynomial, preset
 from ..errors import ParameterError
 
-__all__ = ["refit_constraints", "compare_refit"]
+__all__ = ["refit_constraints", "compare_refit", "compare_methods"]
 
 
 def refit_constraints(result, degrees=(6, 5, 5), *, name: str = "embedding-refit") -> ConstraintSet:
@@ -119,3 +120,53 @@ def compare_refit(refit: ConstraintSet, thesis: ConstraintSet | None = None, q1_
     out["q4_minus_q3"] = {"refit_min": float(off_r.min()), "refit_max": float(off_r.max()),
                           "thesis_min": float(off_t.min()), "thesis_max": float(off_t.max())}
     return out
+
+
+def compare_methods(result, *, constraint_sets=None, dq1: float = 1.5, gain: float = 100.0,
+                    t_max: float = 0.5) -> dict:
+    """The embedding's step beside three-constraint steps from the same (4.27) posture (thesis 4.3).
+
+    Parameters
+    ----------
+    result : StepResult
+        The embedding's step (:func:`~underwalk.embedding.run_embedding`).
+    constraint_sets : mapping of str -> ConstraintSet, optional
+        Default: the thesis's ``"regression"`` (4.24)-(4.26) and
+        ``"lagrange4"`` (4.31)-(4.32) presets and the refit of ``result``.
+    dq1 : float
+        Initial ``dq1`` of the three-constraint runs [rad/s] (thesis: 1.5);
+        ``dq2 .. dq4`` are (4.27)'s.
+    gain : float
+        The thesis's gain ``K`` (``k1 = k2 = K``).
+    t_max : float
+        Time limit [s].
+
+    Returns
+    -------
+    dict
+        ``{"table": {label: metrics}, "results": {label: StepResult}}``;
+        the metrics are ``status``, ``step_duration``, ``step_length``,
+        ``peak_torque``, ``peak_velocity``, ``effort``,
+        ``misalignment_max``, ``min_clearance``.
+    """
+    from ..sim.simulate import Gains, StopRule, simulate_step
+
+    model = result.model
+    q0 = np.asarray(result.q[:, 0], dtype=float)
+    dq0 = np.array([dq1, -7.9128, 4.8934, 4.8934])
+    sets = dict(constraint_sets) if constraint_sets is not None else {
+        "three constraints, regression (4.24)-(4.26)": preset("regression"),
+        "three constraints, lagrange4 (4.31)-(4.32)": preset("lagrange4"),
+        "three constraints, refit to the embedding": refit_constraints(result),
+    }
+    results = {"acrobot embedding (two constraints)": result}
+    for label, cs in sets.items():
+        results[label] = simulate_step(model, cs, q0, dq0, Gains.thesis(gain, 3), StopRule(), t_max=t_max,
+                                       target_end=result.target_end, label=f"{label}, dq1 = {dq1:g}")
+    keys = ("step_duration", "step_length", "peak_torque", "peak_velocity", "effort", "misalignment_max",
+            "min_clearance")
+    table = {}
+    for label, r in results.items():
+        m = r.metrics()
+        table[label] = {"status": r.status, **{k: m[k] for k in keys}}
+    return {"table": table, "results": results}

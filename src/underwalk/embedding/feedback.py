@@ -34,7 +34,7 @@ unweighted, and ``sw = 100 N m/s^2`` (``w2 = g M x_com''``: a centre-of-mass
 acceleration of 6 m/s^2). This was chosen from a perturbation study
 (docs/embedding.md): weighting the phase ``e1`` alone leaves a slow
 closed-loop pole near the transmission zero ``-mu2/mu3`` of (4.14) (the
-frozen-time zero runs from -7.7 1/s at the start to +4.6 1/s late in the
+frozen-time zero runs from -7.7 1/s at the start to +5.3 1/s at the end of the
 step) and lets the hip swing far to shift the centre of mass, because the
 map ``(q1, q2) -> (xi1, xi3)`` is badly conditioned early in the step
 (``det = det beta = -0.23`` at (4.27), against -1.04 at the end).

@@ -154,3 +154,49 @@ def test_check_command(capsys):
     assert "below ground" in out and "scuff" in out
     assert main(["check", "thesis-lagrange4"]) == 0
     assert "problems: none" in capsys.readouterr().out
+
+
+def test_embedding_scenario(tmp_path, capsys):
+    out = tmp_path / "emb"
+    assert main(["simulate", "thesis-embedding", "--json", "--out", str(out), "--no-figures"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["status"] == "foot_strike" and s["step_length"] > 0.2
+    for key in ("status", "message", "t_end", "step_length", "min_clearance", "misalignment",
+                "peak_torque", "effort", "wall_time_s"):
+        assert key in s
+    tr = load_trajectory(out / "trajectory.npz")
+    assert tr["q"].shape == (4, tr["t"].size)
+    assert main(["simulate", "thesis-embedding", "--gain", "100"]) == 2
+    assert "does not apply to the embedding" in capsys.readouterr().err
+
+
+def test_embedding_scenario_rejects_constraints(tmp_path):
+    p = tmp_path / "e.toml"
+    p.write_text("[scenario]\nmethod = 'embedding'\n[constraints]\npreset = 'lagrange4'\n")
+    with pytest.raises(ConfigError, match="does not apply to method = 'embedding'"):
+        load_scenario(p)
+    p.write_text("[scenario]\nmethod = 'walking'\n")
+    with pytest.raises(ConfigError, match="scenario.method = 'walking'"):
+        load_scenario(p)
+
+
+def test_compare_command(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    assert main(["compare", "--out", str(out), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert len(s["table"]) == 2 and all(r["status"] == "foot_strike" for r in s["table"])
+    assert s["statements"][0]["agrees"]                 # both methods walk the step from the same state
+    for f in ("compare_q12.png", "compare_q34.png", "compare_dq12.png", "compare_dq34.png", "compare_steps.png"):
+        assert (out / "figures" / f).stat().st_size > 0
+    assert (out / "comparison.html").exists()
+    a = load_trajectory(out / "three_constraints" / "trajectory.npz")
+    b = load_trajectory(out / "embedding" / "trajectory.npz")
+    np.testing.assert_allclose(a["q"][:, 0], b["q"][:, 0])
+    np.testing.assert_allclose(a["dq"][:, 0], b["dq"][:, 0])
+
+
+def test_refit_preset_runs():
+    sc = load_scenario("thesis-lagrange4").with_changes(constraints={"preset": "embedding-refit"})
+    res = sc.run()
+    assert res.status in ("foot_strike", "scuff", "fall", "time_limit")
+    assert sc.constraints().name == "embedding-refit"

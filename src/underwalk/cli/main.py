@@ -102,6 +102,19 @@ def _check(args) -> int:
     return 0 if report.ok else 1
 
 
+def _compare(args) -> int:
+    import json
+
+    from ..report.compare import write_comparison
+    from ..sim.io import to_jsonable
+
+    summary = write_comparison(args.out, dq1=args.dq1, gain=args.gain,
+                               log=(lambda m: None) if args.json else print)
+    if args.json:
+        print(json.dumps(to_jsonable({"table": summary["table"], "statements": summary["statements"]})))
+    return 0
+
+
 def _reproduce(args) -> int:
     from ..report import reproduce
 
@@ -145,6 +158,14 @@ def build_parser() -> argparse.ArgumentParser:
     chk.add_argument("scenario", help="a shipped scenario name or a TOML file")
     chk.add_argument("--q1-end", type=float, dest="q1_end", help="end of the phase (default: the target end posture)")
     chk.set_defaults(func=_check)
+
+    cmp_ = sub.add_parser("compare", help="three virtual constraints against the Acrobot embedding"
+                          " (thesis 4.3): figures, table, statements")
+    cmp_.add_argument("--out", default="compare", help="output directory (default: compare)")
+    cmp_.add_argument("--dq1", type=float, help="initial dq1 of both runs (default: the embedding reference's)")
+    cmp_.add_argument("--gain", type=float, default=100.0, help="gain K of the three-constraint run (default 100)")
+    cmp_.add_argument("--json", action="store_true", help="print the table and statements as JSON")
+    cmp_.set_defaults(func=_compare)
 
     rep = sub.add_parser("reproduce", help="run the thesis experiments (4.1.1, 4.2) and write the report")
     rep.add_argument("--out", default="report", help="output directory (default: report)")

@@ -284,6 +284,48 @@ def _sweep_figure(S, path):
     return _save(fig, path)
 
 
+def _embedding_sections(doc, figs, log):
+    """The Acrobot embedding's step, the regression approach closed, and the comparison."""
+    from .. import constraints as C
+    from .. import viz
+    from ..embedding import compare_refit, refit_constraints
+    from .compare import add_comparison_section, run_comparison
+
+    three, emb = run_comparison()
+    doc.h(2, "The Acrobot embedding (thesis 4.1.2)")
+    m = emb.metrics()
+    doc.p(f"`thesis-embedding`: {emb.status}: {emb.message}. Step length {m['step_length']:.4f} m,"
+          f" duration {m['step_duration']:.4f} s, peak torques "
+          + ", ".join(f"{k} {v:.2f}" for k, v in m["peak_torque"].items())
+          + f" N m, effort {m['effort']:.3g} N^2 m^2 s; start dq1 = {emb.x[4, 0]:.4f} rad/s (found by the"
+          " reference's shooting). Method, corrections to the thesis's equations and the knee design:"
+          " docs/embedding.md.")
+    doc.figure(_save(viz.step_strip(emb), figs / "embedding_steps.png"), "The embedding's step")
+    doc.figure(_save(viz.plot_velocities(emb), figs / "embedding_velocities.png"), "The embedding's velocities")
+
+    doc.h(2, "The regression approach, closed (thesis 4.2.1)")
+    refit = refit_constraints(emb)
+    cmp = compare_refit(refit, data=emb)
+    doc.p("The thesis's regression constraints (4.24)-(4.26) were fitted to the embedding's trajectory."
+          " Fitting q2, q3, q4 against q1 on underwalk's embedding step with the same degrees (6, 5, 5)"
+          " gives the set below (available as the constraint preset `embedding-refit` in scenario files).")
+    rows = []
+    for c in ("q2", "q3", "q4"):
+        e = cmp[c]
+        rows.append([c, ", ".join(f"{v:.4g}" for v in e["coef_thesis"]), ", ".join(f"{v:.4g}" for v in e["coef_refit"]),
+                     f"{e['max_diff']:.3f} (at q1 = {e['at_q1']:.3f})", f"{e['rms_diff']:.3f}",
+                     f"{e['fit_residual_max']:.3f}", f"{e['thesis_vs_data_max']:.3f}"])
+    doc.table(["", "thesis (ascending powers of q1)", "refit", "max |difference| [rad]", "rms [rad]",
+               "refit residual on the data [rad]", "thesis vs the data [rad]"], rows)
+    ref = (emb.q[0], emb.q[1:])
+    fig = viz.plot_constraint_functions({"thesis regression (4.24-4.26)": C.preset("regression"),
+                                         "refit on underwalk's embedding": refit}, (-0.15, 0.35), reference=ref)
+    doc.figure(_save(fig, figs / "refit.png"),
+               "Regression against q1 (thesis figures 4.6-4.7): the embedding's trajectory in red; it is not"
+               " one-to-one in q1 at the start, where q1 first moves back.")
+    add_comparison_section(doc, figs, three, emb, level=2)
+
+
 def reproduce(out_dir="report", resume: bool = True, animation: bool = True, log=print) -> Path:
     """Run the thesis experiments and write ``report.md`` and ``report.html`` to ``out_dir``."""
     import matplotlib
@@ -394,8 +436,12 @@ def reproduce(out_dir="report", resume: bool = True, animation: bool = True, log
     doc.figure(_save(fig, figs / "gain_reading.png"),
                "Constraint errors, Lagrange 4 points, dq1 = 1.5: the thesis's gain against pole placement.")
 
+    log("embedding and comparison (thesis 4.1.2, 4.3) ...")
+    _embedding_sections(doc, figs, log)
+
     doc.h(2, "How to rerun")
-    doc.code("underwalk reproduce --out report\nunderwalk simulate thesis-lagrange4 --dq1 1.5 --gain 100 --out run --json")
+    doc.code("underwalk reproduce --out report\nunderwalk simulate thesis-lagrange4 --dq1 1.5 --gain 100 --out run --json\n"
+             "underwalk simulate thesis-embedding --json --out run-embedding\nunderwalk compare --out compare")
     total = time.perf_counter() - t0
     doc.p(f"Whole reproduction: {total:.1f} s.")
     (out / "report.md").write_text(doc.markdown())

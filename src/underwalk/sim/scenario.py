@@ -5,7 +5,9 @@ The thesis experiments ship as ``thesis-acrobot``, ``thesis-regression``,
 A scenario file has the tables::
 
     [scenario]     name, description, robot, coordinates ("thesis" | "chain")
-    [constraints]  preset = NAME, or one table per constrained coordinate:
+    [constraints]  preset = NAME (underwalk.constraints.PRESETS, or "embedding-refit": the
+                   regression of q2..q4 on q1 redone on the embedding's step), or one
+                   table per constrained coordinate:
                    [constraints.q2] kind = "lagrange", points = [[q1, q2], ...]
                    kind = "polynomial": coefs, order ("ascending"|"descending"), domain
                    kind = "bezier": control, q1_start, q1_end
@@ -37,7 +39,7 @@ from ..errors import ConfigError, UnderwalkError
 __all__ = ["Scenario", "load_scenario", "scenario_names", "scenario_path"]
 
 _SCHEMA = {
-    "scenario": {"name": str, "description": str, "robot": str, "coordinates": str},
+    "scenario": {"name": str, "description": str, "robot": str, "coordinates": str, "method": str},
     "constraints": None,  # checked separately
     "initial": {"q": "vec", "dq": "vec", "project": bool},
     "control": {"gain": "num", "k1": "vec", "k2": "vec", "omega": "num", "zeta": "num"},
@@ -46,7 +48,11 @@ _SCHEMA = {
              "max_velocity": "num", "singular_tol": "num"},
     "run": {"t_max": "num", "rtol": "num", "atol": "num", "max_step": "num"},
     "target": {"end": "vec"},
+    # the Acrobot-embedding controller (method = "embedding"), see underwalk.embedding
+    "embedding": {"knee_omega": "num", "knee_zeta": "num", "w_scale": "num", "scales": "vec",
+                  "knee_degree": "num", "reference_T": "num"},
 }
+METHODS = ("three-constraints", "embedding")
 _CONSTRAINT_KEYS = {
     "lagrange": {"kind", "points"},
     "polynomial": {"kind", "coefs", "order", "domain"},
@@ -95,6 +101,16 @@ def _check(data: dict, src: str) -> None:
                     raise ConfigError(f"{src}: {path} = {val!r}: must be a list of finite numbers")
             elif not isinstance(val, kind):
                 raise ConfigError(f"{src}: {path} = {val!r}: must be a {kind.__name__}")
+    method = data.get("scenario", {}).get("method", "three-constraints")
+    if method not in METHODS:
+        raise ConfigError(f"{src}: scenario.method = {method!r}: choose one of {', '.join(METHODS)}")
+    if method == "embedding":
+        if "constraints" in data:
+            raise ConfigError(f"{src}: [constraints] does not apply to method = 'embedding'"
+                              " (its knee constraints are designed by underwalk.embedding)")
+        return
+    if "embedding" in data:
+        raise ConfigError(f"{src}: [embedding] applies only to scenario.method = 'embedding'")
     cons = data.get("constraints")
     if cons is None:
         raise ConfigError(f"{src}: [constraints] is missing")
@@ -139,6 +155,11 @@ class Scenario:
     def name(self) -> str:
         return self.data.get("scenario", {}).get("name", Path(self.source).stem)
 
+    @property
+    def method(self) -> str:
+        """``three-constraints`` (thesis 4.1.1) or ``embedding`` (thesis 4.1.2)."""
+        return self.data.get("scenario", {}).get("method", "three-constraints")
+
     def robot(self):
         """The plant (built once per scenario)."""
         if self._robot is None:
@@ -163,9 +184,17 @@ class Scenario:
         """The ConstraintSet this scenario uses."""
         from .. import constraints as C
 
+        if self.method == "embedding":
+            raise ConfigError(f"{self.source}: the embedding method has no three-constraint set"
+                              " (its knees follow Phi3bar(q2), Phi4bar(q2); see underwalk.embedding)")
         cons = self.data["constraints"]
         model = self.robot()
         try:
+            if cons.get("preset") == "embedding-refit":
+                # (4.24)-(4.26) redone: regression on underwalk's embedding step
+                from ..embedding import refit_constraints, run_embedding
+
+                return refit_constraints(run_embedding())
             if "preset" in cons:
                 return C.preset(cons["preset"])
             funcs = {}
@@ -196,6 +225,8 @@ class Scenario:
     def prepare(self, dq1: float | None = None, gain: float | None = None, t_max: float | None = None,
                 stop_overrides: dict | None = None, label: str | None = None, **kwargs):
         """A zero-argument callable that runs the scenario (prepared once, for repeated timing)."""
+        if self.method == "embedding":
+            return self._prepare_embedding(dq1, gain, t_max, stop_overrides, label, **kwargs)
         from .simulate import Gains, Simulator, StopRule, project_velocities
 
         d = self.data
@@ -248,6 +279,62 @@ class Scenario:
 
         def go():
             return sim.run(q0, dq0, target_end=target, label=label)
+
+        return go
+
+    def _prepare_embedding(self, dq1, gain, t_max, stop_overrides, label, **kwargs):
+        from ..embedding import build_controller, run_embedding
+
+        d = self.data
+        if gain is not None:
+            raise ConfigError(f"{self.source}: a gain does not apply to the embedding method"
+                              " (its feedback is a time-varying LQR; see [embedding] knee_omega, w_scale)")
+        if stop_overrides:
+            raise ConfigError(f"{self.source}: the embedding method always stops at the foot strike")
+        emb = dict(d.get("embedding", {}))
+        build = {k: emb[k] for k in ("knee_omega", "knee_zeta", "w_scale") if k in emb}
+        if "scales" in emb:
+            build["scales"] = tuple(emb["scales"])
+        if "knee_degree" in emb:
+            build["knee_degree"] = int(emb["knee_degree"])
+        if "reference_T" in emb:
+            build["reference"] = {"T": float(emb["reference_T"])}
+        try:
+            ctl = build_controller(**build)
+        except UnderwalkError as exc:
+            raise ConfigError(f"{self.source}: [embedding]: {exc}") from None
+        ini = d.get("initial", {})
+        q0 = np.array(ini.get("q", ctl.reference.q_start), dtype=float)
+        dq0 = np.array(ini.get("dq", ctl.reference.dq_start), dtype=float)
+        if dq1 is not None:
+            dq0[0] = float(dq1)
+        stop = d.get("stop", {})
+        unknown = sorted(set(stop) - {"strike_tolerance", "strike_distance", "hip_min", "max_velocity",
+                                      "singular_tol"})
+        if unknown:
+            raise ConfigError(f"{self.source}: stop.{unknown[0]} does not apply to the embedding method")
+        run = dict(d.get("run", {}))
+        if t_max is not None:
+            run["t_max"] = float(t_max)
+        run.update(kwargs)
+        opts = {k: stop[k] for k in ("hip_min", "max_velocity", "singular_tol") if k in stop}
+        opts.update({k: run[k] for k in ("rtol", "atol", "max_step") if k in run})
+        target = d.get("target", {}).get("end")
+        if target is not None:
+            opts["target_end"] = np.array(target, dtype=float)
+        if label is None:
+            label = f"{self.name} dq1={dq0[0]:.4g}"
+
+        def go():
+            try:
+                return run_embedding(q0, dq0, t_max=run.get("t_max", 0.5),
+                                     strike_distance=stop.get("strike_distance", 0.05),
+                                     strike_tolerance=stop.get("strike_tolerance", 0.0), label=label,
+                                     controller=ctl, **opts)
+            except ConfigError:
+                raise
+            except UnderwalkError as exc:
+                raise ConfigError(f"{self.source}: {exc}") from None
 
         return go
 

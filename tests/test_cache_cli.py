@@ -57,3 +57,12 @@ def test_cli_errors(capsys):
     assert "unknown robot 'bogus'" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["robot", "frobnicate"])
+
+
+def test_cache_command(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("UNDERWALK_CACHE_DIR", str(tmp_path))
+    (tmp_path / "underwalk_gen_0000.py").write_text("# stale\n")
+    assert main(["cache", "info"]) == 0
+    assert "1 generated modules" in capsys.readouterr().out
+    assert main(["cache", "clear"]) == 0
+    assert not list(tmp_path.glob("underwalk_*.py"))

@@ -115,6 +115,19 @@ def _compare(args) -> int:
     return 0
 
 
+def _cache(args) -> int:
+    from ..model.codegen import cache_dir, cache_entries, clear_cache
+
+    if args.action == "clear":
+        print(f"removed {clear_cache()} files from {cache_dir()}")
+    else:
+        entries = cache_entries()
+        print(f"{cache_dir()}: {len(entries)} generated modules")
+        for p in entries:
+            print(f"  {p.name}  {p.stat().st_size / 1024:.0f} kB")
+    return 0
+
+
 def _reproduce(args) -> int:
     from ..report import reproduce
 
@@ -166,6 +179,10 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--gain", type=float, default=100.0, help="gain K of the three-constraint run (default 100)")
     cmp_.add_argument("--json", action="store_true", help="print the table and statements as JSON")
     cmp_.set_defaults(func=_compare)
+
+    cache = sub.add_parser("cache", help="the generated-code cache ($UNDERWALK_CACHE_DIR)")
+    cache.add_argument("action", choices=("info", "clear"))
+    cache.set_defaults(func=_cache)
 
     rep = sub.add_parser("reproduce", help="run the thesis experiments (4.1.1, 4.2) and write the report")
     rep.add_argument("--out", default="report", help="output directory (default: report)")

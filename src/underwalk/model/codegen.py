@@ -48,9 +48,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-__all__ = ["cache_dir", "structure_key", "load_kernels", "generate_source"]
+__all__ = ["cache_dir", "structure_key", "load_kernels", "generate_source", "cache_entries", "clear_cache"]
 
-CODEGEN_VERSION = "4"
+CODEGEN_VERSION = "5"
 _HERE = Path(__file__).resolve().parent
 
 
@@ -158,7 +158,9 @@ def _body(exprs, header, emit_outputs, printer, sm=None):
     if sm is not None:
         exprs, trig = _trig_rewrite(exprs, sm)
         lines += trig
-    reps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_x"), optimizations="basic")
+    # optimizations=None: "basic" spends most of the code generation in factor_terms
+    # (about 1 s of the 4-link's cold start) for kernels no smaller (341 vs 357 operations)
+    reps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_x"), optimizations=None)
     for sym, val in reps:
         lines.append(f"{sym} = {printer.doprint(val)}")
     lines.extend(emit_outputs([printer.doprint(e) for e in reduced]))
@@ -318,7 +320,30 @@ def _write_atomic(path: Path, text: str) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     with os.fdopen(fd, "w") as f:
         f.write(text)
+    os.chmod(tmp, 0o644)          # mkstemp makes 0600; a shared cache must be readable by all
     os.replace(tmp, path)
+
+
+def cache_entries() -> list[Path]:
+    """The generated modules in the cache (model kernels and simulators)."""
+    d = cache_dir()
+    return sorted(d.glob("underwalk_*.py")) if d.exists() else []
+
+
+def clear_cache() -> int:
+    """Delete the generated modules and numba's compiled code for them; returns files removed."""
+    import shutil
+
+    d = cache_dir()
+    n = 0
+    for p in cache_entries():
+        p.unlink(missing_ok=True)
+        n += 1
+    pyc = d / "__pycache__"
+    if pyc.exists():
+        n += sum(1 for _ in pyc.iterdir())
+        shutil.rmtree(pyc, ignore_errors=True)
+    return n
 
 
 def _import(path: Path, name: str):

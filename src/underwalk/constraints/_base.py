@@ -16,6 +16,7 @@ import math
 import numpy as np
 from numpy.polynomial import polynomial as P
 
+from .._validate import finite_float
 from ..errors import ParameterError, ShapeError
 
 __all__ = ["ConstraintFunction"]
@@ -41,14 +42,7 @@ def _out(v: np.ndarray, scalar: bool):
     return np.float64(v[()]) if scalar else v
 
 
-def _finite_number(value, what: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{what} = {value!r}: must be a number") from None
-    if not math.isfinite(v):
-        raise ParameterError(f"{what} = {v!r}: must be finite")
-    return v
+_finite_number = finite_float
 
 
 def _domain(domain, what: str = "domain", allow_infinite: bool = True) -> tuple[float, float]:

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._validate import finite_float
 from ..errors import ParameterError, ShapeError
 from .cset import ConstraintSet
 
@@ -188,14 +189,7 @@ class CheckReport:
         return "\n".join(lines)
 
 
-def _scalar(value, what: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{what} = {value!r}: must be a number") from None
-    if not math.isfinite(v):
-        raise ParameterError(f"{what} = {v!r}: must be finite")
-    return v
+_scalar = finite_float
 
 
 def check(model, cset: ConstraintSet, q1_start: float, q1_end: float, strike_distance: float = 0.05,

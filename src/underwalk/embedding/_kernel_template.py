@@ -1,3 +1,4 @@
+# ruff: noqa: F821  (names come from the header prepended at build time)
 # Template of the compiled Acrobot-embedding controller; NOT imported as is.
 #
 # underwalk.embedding._compiled prepends an import of one generated model

@@ -48,7 +48,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-__all__ = ["cache_dir", "structure_key", "load_kernels", "generate_source", "cache_entries", "clear_cache"]
+__all__ = ["cache_dir", "structure_key", "load_kernels", "generate_source", "cache_entries", "clear_cache",
+           "templated_module"]
 
 CODEGEN_VERSION = "5"
 _HERE = Path(__file__).resolve().parent
@@ -357,6 +358,41 @@ def _import(path: Path, name: str):
     except Exception:
         del sys.modules[name]
         raise
+    return module
+
+
+_TEMPLATED: dict = {}
+
+
+def templated_module(model, template: Path, prefix: str, imports: str, extra_sources=()):
+    """A compiled module built from a template for one model structure.
+
+    The template's text gets a header that imports ``imports`` from the
+    model's generated kernel module (and the constraint evaluator); it is
+    written to the cache under a name hashing the model structure, the
+    template and ``extra_sources`` (files it depends on), and imported, so
+    numba's cache sits beside it. Used by the step simulator and the
+    Acrobot-embedding controller.
+    """
+    gen_name = model.kernel_path.stem
+    key = (gen_name, str(template))
+    if key in _TEMPLATED:
+        return _TEMPLATED[key]
+    text = Path(template).read_text()
+    h = hashlib.sha256()
+    h.update(gen_name.encode())
+    h.update(text.encode())
+    for extra in extra_sources:
+        h.update(Path(extra).read_bytes())
+    name = f"{prefix}_{h.hexdigest()[:16]}"
+    path = cache_dir() / f"{name}.py"
+    if not path.exists():
+        header = (f'"""Generated from {Path(template).name} for {gen_name}: do not edit."""\n'
+                  f"from {gen_name} import ({imports})\n"
+                  "from underwalk.constraints._compiled import eval_packed\n")
+        _write_atomic(path, header + text)
+    module = _import(path, name)
+    _TEMPLATED[key] = module
     return module
 
 

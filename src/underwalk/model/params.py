@@ -9,25 +9,18 @@ kg m^2 about the link's centre of mass, gravity in m/s^2.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
 
+from .._validate import finite_float
 from ..errors import ParameterError
 
 __all__ = ["Link", "ChainParams"]
 
 
-def _finite(value, what: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{what} = {value!r}: must be a number") from None
-    if not math.isfinite(v):
-        raise ParameterError(f"{what} = {v!r}: must be finite")
-    return v
+_finite = finite_float
 
 
 @dataclass(frozen=True)

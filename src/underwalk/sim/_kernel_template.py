@@ -1,3 +1,4 @@
+# ruff: noqa: F821  (names come from the header prepended at build time)
 # Template of the compiled step simulator; NOT imported as is.
 #
 # underwalk.sim.compiled prepends an import of one generated model module

@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..errors import ParameterError, ShapeError
+from ..errors import ParameterError
 from .compiled import simulator_module
 from .result import Event, StepResult
 

@@ -129,10 +129,12 @@ def test_simulate_bad_file(tmp_path, capsys):
     assert "t_max = -1.0" in err and str(p) in err
 
 
-def test_reproduce_writes_report_and_resumes(tmp_path, capsys):
+def test_reproduce_writes_report_and_resumes(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
     out = tmp_path / "rep"
-    assert main(["reproduce", "--out", str(out), "--no-animation"]) == 0
+    assert main(["reproduce", "--out", "rep", "--no-animation"]) == 0      # relative, as in the README
     md = (out / "report.md").read_text()
+    assert "](figures/sweep_t_end.png)" in md
     assert "The thesis's observations against underwalk" in md
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") >= 10

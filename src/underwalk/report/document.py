@@ -30,7 +30,7 @@ code { background: #f4f4f4; padding: 0 0.2em; }
 class Document:
     def __init__(self, title: str, root: Path):
         self.title = title
-        self.root = Path(root)
+        self.root = Path(root).resolve()
         self.blocks: list[tuple] = []
 
     def h(self, level: int, text: str) -> None:
@@ -46,7 +46,7 @@ class Document:
         self.blocks.append(("table", list(header), [list(map(str, r)) for r in rows], classes))
 
     def figure(self, path: Path, caption: str) -> None:
-        self.blocks.append(("fig", Path(path), caption))
+        self.blocks.append(("fig", Path(path).resolve(), caption))
 
     def code(self, text: str) -> None:
         self.blocks.append(("code", text))
@@ -73,8 +73,11 @@ class Document:
                 out += ["| " + " | ".join(r) + " |" for r in esc[1:]]
                 out.append("")
             elif kind == "fig":
-                rel = b[1].relative_to(self.root) if b[1].is_absolute() else b[1]
-                out += [f"![{b[2]}]({rel.as_posix()})", "", f"*{b[2]}*", ""]
+                try:
+                    rel = b[1].relative_to(self.root).as_posix()
+                except ValueError:
+                    rel = b[1].as_posix()
+                out += [f"![{b[2]}]({rel})", "", f"*{b[2]}*", ""]
         return "\n".join(out)
 
     def html(self) -> str:
@@ -99,7 +102,7 @@ class Document:
                     out.append(f"<tr{cls}>" + "".join(f"<td>{_inline(c)}</td>" for c in r) + "</tr>")
                 out.append("</table>")
             elif kind == "fig":
-                path = b[1] if b[1].is_absolute() else self.root / b[1]
+                path = b[1]
                 data = base64.b64encode(path.read_bytes()).decode()
                 mime = "image/gif" if path.suffix == ".gif" else "image/png"
                 out.append(f"<figure><img src='data:{mime};base64,{data}' alt='{e(b[2])}'>"

@@ -10,7 +10,7 @@ from scipy.integrate import solve_ivp
 import underwalk as uw
 from underwalk import robots
 
-pin_ref = pytest.importorskip("pinocchio_reference")
+import pinocchio_reference as pin_ref  # noqa: E402  (needs pinocchio, the test extra: a hard failure if missing)
 
 
 def random_chain(rng, n):

@@ -98,7 +98,18 @@ def _message(status, t, info, t_max, d):
     if status == "singular":
         return (f"|det beta| of (4.21) fell below singular_tol = {info:g} N m/rad at t = {t:.6f} s: the output"
                 " xi4 can hardly be controlled there (the torque law (4.23) is near-singular)")
-    return f"diverged at t = {t:.6f} s: {info}; try smaller gains or tolerances"
+    return f"diverged at t = {t:.6f} s: {info}"
+
+
+def _start_hint(ref, x0) -> str:
+    """Why a failed run may have failed: how far it started from the reference's state."""
+    off = np.abs(np.asarray(x0[4:]) - ref.dq_start)
+    if off.max() < 0.05:
+        return ""
+    j = int(np.argmax(off))
+    return (f"; the run started {off[j]:.3g} rad/s away from the reference in dq{j + 1}"
+            f" ({x0[4 + j]:.4g} vs {ref.dq_start[j]:.4g}): this controller only recovers from small"
+            " offsets (docs/embedding.md, section 6); start from the reference's velocities")
 
 
 def simulate_embedding(controller: EmbeddingController, q0, dq0, *, plant=None, t_max: float = 0.5,
@@ -283,6 +294,8 @@ def _build_result(controller, plant, T, X, events, status, info, t_max, d, targe
     target_end = _vec(target_end, 4, "target_end")
     return EmbeddingResult(
         model=plant, t=T, x=X, tau=tau, error=err, derror=derr, decoupling=det, events=events,
-        status=status, message=_message(status, float(T[-1]), info, t_max, d), label=label,
+        status=status,
+        message=_message(status, float(T[-1]), info, t_max, d)
+        + ("" if status == "foot_strike" else _start_hint(ref, X[:, 0])), label=label,
         target_end=target_end, stats=stats, error_names=list(ERROR_NAMES), options=options,
         strike_distance=d, xi=xi, xi_error=xi[:4] - xr, w=w, controller=controller)

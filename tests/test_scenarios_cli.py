@@ -202,3 +202,21 @@ def test_refit_preset_runs():
     res = sc.run()
     assert res.status in ("foot_strike", "scuff", "fall", "time_limit")
     assert sc.constraints().name == "embedding-refit"
+
+
+def test_sweep_command_resumes_and_notices_edited_files(tmp_path, capsys):
+    sc = tmp_path / "mine.toml"
+    sc.write_text(load_scenario("thesis-lagrange4").to_toml())
+    out = tmp_path / "sw"
+    args = ["sweep", str(sc), "--dq1", "1:1.5:0.5", "--gain", "100,1000", "--out", str(out)]
+    assert main(args) == 0
+    rows = (out / "sweep.csv").read_text().splitlines()
+    assert len(rows) == 5 and rows[0].startswith("dq1,gain,t_max,status")
+    capsys.readouterr()
+    assert main(args) == 0
+    assert "resumed 4 of 4" in capsys.readouterr().out
+    sc.write_text(sc.read_text().replace("t_max = 0.25", "t_max = 0.05"))     # edited: rerun, not resumed
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "resumed" not in text and "time_limit" in text
+    assert main(["sweep", str(sc), "--dq1", "1;2"]) == 2

@@ -115,6 +115,52 @@ def _compare(args) -> int:
     return 0
 
 
+def _values(text: str, what: str) -> list[float]:
+    """``0.5,1,1.5`` or ``START:STOP:STEP`` (STOP included) -> floats; no expression is evaluated."""
+    try:
+        if ":" in text:
+            a, b, step = (float(v) for v in text.split(":"))
+            if step <= 0 or b < a:
+                raise ValueError
+            n = int(round((b - a) / step))
+            return [round(a + i * step, 12) for i in range(n + 1)]
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise UnderwalkError(f"--{what} = {text!r}: give numbers separated by commas, or START:STOP:STEP"
+                             " with STEP > 0") from None
+
+
+def _sweep(args) -> int:
+    import csv
+    from pathlib import Path
+
+    from ..report.reproduce import RunSpec, run_sweep
+    from ..sim.scenario import load_scenario
+
+    load_scenario(args.scenario)                    # fail early on a bad file
+    dq1s = _values(args.dq1, "dq1") if args.dq1 else [None]
+    gains = _values(args.gain, "gain") if args.gain else [None]
+    t_maxs = _values(args.t_max, "t-max") if args.t_max else [None]
+    specs = [RunSpec(args.scenario, d, g, t, position_stop=not args.no_strike, why="sweep")
+             for d in dq1s for g in gains for t in t_maxs]
+    out = Path(args.out)
+    summaries = run_sweep(specs, out / "runs", resume=not args.fresh)
+    cols = ["dq1", "gain", "t_max", "status", "t_end", "step_length", "min_clearance", "misalignment_max",
+            "effort", "message"]
+    with open(out / "sweep.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(cols)
+        for spec, sm in summaries.items():
+            w.writerow([spec.dq1, spec.gain, spec.t_max] + [sm.get(c) for c in cols[3:]])
+    width = max(len(sp.label()) for sp in summaries)
+    for spec, sm in summaries.items():
+        mis = sm["misalignment_max"]
+        print(f"{spec.label():{width}s}  {sm['status']:12s} t_end {sm['t_end']:.4f} s  step {sm['step_length']:.4f} m"
+              + ("" if mis is None else f"  misalignment {mis:.4f} rad"))
+    print(f"{len(specs)} runs; table: {out / 'sweep.csv'}")
+    return 0
+
+
 def _cache(args) -> int:
     from ..model.codegen import cache_dir, cache_entries, clear_cache
 
@@ -179,6 +225,16 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--gain", type=float, default=100.0, help="gain K of the three-constraint run (default 100)")
     cmp_.add_argument("--json", action="store_true", help="print the table and statements as JSON")
     cmp_.set_defaults(func=_compare)
+
+    swp = sub.add_parser("sweep", help="run a scenario over dq1 / gain / t_max values (resumable)")
+    swp.add_argument("scenario", help="a shipped scenario name or a TOML file")
+    swp.add_argument("--dq1", help="values: 0.5,1,1.5 or START:STOP:STEP")
+    swp.add_argument("--gain", help="values of the thesis's gain K")
+    swp.add_argument("--t-max", dest="t_max", help="values of the time limit [s]")
+    swp.add_argument("--no-strike", action="store_true", help="remove the stop by position")
+    swp.add_argument("--out", default="sweep", help="output directory (default: sweep); reruns resume")
+    swp.add_argument("--fresh", action="store_true", help="recompute every run")
+    swp.set_defaults(func=_sweep)
 
     cache = sub.add_parser("cache", help="the generated-code cache ($UNDERWALK_CACHE_DIR)")
     cache.add_argument("action", choices=("info", "clear"))

@@ -49,7 +49,7 @@ class RunSpec:
 
         d = asdict(self)
         d.pop("why")
-        text = json.dumps(d, sort_keys=True) + __version__ + _code_version()
+        text = json.dumps(d, sort_keys=True) + __version__ + _code_version() + _scenario_text(self.scenario)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     def label(self) -> str:
@@ -73,6 +73,17 @@ class RunSpec:
         overrides = {} if self.position_stop else {"foot_strike": False, "scuff": "continue"}
         return sc.run(dq1=self.dq1, gain=self.gain, t_max=self.t_max, stop_overrides=overrides,
                       label=self.label())
+
+
+def _scenario_text(scenario: str) -> str:
+    """The scenario file's content, so that editing a scenario file invalidates its stored runs."""
+    from ..sim.scenario import scenario_names, scenario_path
+
+    p = scenario_path(scenario) if scenario in scenario_names() else Path(scenario)
+    try:
+        return p.read_text()
+    except OSError:
+        return ""
 
 
 def _code_version() -> str:

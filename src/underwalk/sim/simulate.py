@@ -157,7 +157,7 @@ def project_velocities(constraints, q, dq) -> np.ndarray:
     return dq
 
 
-def _message(status, t, stop, x, n, stats, t_max):
+def _message(status, t, stop, x, n, stats, t_max, events=(), gains=None):
     if status == "foot_strike":
         return f"foot strike at t = {t:.6f} s"
     if status == "phase_end":
@@ -166,18 +166,33 @@ def _message(status, t, stop, x, n, stats, t_max):
         return (f"the swing foot went below the ground at t = {t:.6f} s, before the strike window"
                 f" (x < {stop.strike_distance:g} m); try other constraint functions or scuff = 'continue'")
     if status == "fall":
-        return f"the walker fell at t = {t:.6f} s (hip too low or q1 turned back); try a larger dq1"
+        last = events[-1].name if events else ""
+        if last == "fall_hip":
+            return f"the walker fell at t = {t:.6f} s: the hip dropped below hip_min = {stop.hip_min:g} m"
+        return (f"the walker fell at t = {t:.6f} s: q1 turned back (dq1 changed sign); try a larger dq1"
+                " or set stop.q1_reverse = false")
     if status == "time_limit":
         return f"time limit t_max = {t_max:g} s reached before the step ended"
     if status == "singular":
         return (f"the decoupling term d11 + d1a.Phi' vanished near q1 = {x[0]:.6f} rad at t = {t:.6f} s:"
                 " the constraints cannot be enforced there")
-    vmax = float(np.abs(x[n:]).max()) if np.all(np.isfinite(x)) else math.inf
+    finite = bool(np.all(np.isfinite(x)))
+    vmax = float(np.abs(x[n:]).max()) if finite else math.inf
     if stats.get("step_limit"):
-        return (f"stopped after {stats['accepted']} steps at t = {t:.6f} s (max_points reached);"
-                " the motion is too fast or stiff: try a shorter t_max or larger max_points")
-    return (f"diverged at t = {t:.6f} s: max |dq| = {vmax:.4g} rad/s exceeds the bound"
-            f" {stop.max_velocity:g} or the step size collapsed")
+        head = f"stopped after {stats['accepted']} steps at t = {t:.6f} s (max_points reached): "
+        if gains is not None and max(max(gains.k2), math.sqrt(max(gains.k1))) > 1e4:
+            return head + (f"the gains (k1 up to {max(gains.k1):.3g}, k2 up to {max(gains.k2):.3g}) make the"
+                           " error dynamics too stiff for an explicit integrator; lower them")
+        return head + "the motion is too fast or stiff; try a shorter t_max or a larger max_points"
+    if t == 0.0 and finite and vmax > stop.max_velocity:
+        return (f"the initial state already exceeds max_velocity = {stop.max_velocity:g} rad/s"
+                f" (max |dq0| = {vmax:.4g})")
+    if not finite:
+        return f"diverged at t = {t:.6f} s: the state is no longer finite"
+    if vmax > stop.max_velocity:
+        return (f"diverged at t = {t:.6f} s: max |dq| = {vmax:.4g} rad/s exceeds max_velocity ="
+                f" {stop.max_velocity:g} (the thesis's 'velocities go to infinity')")
+    return f"diverged at t = {t:.6f} s: the step size collapsed (max |dq| = {vmax:.4g} rad/s)"
 
 
 class Simulator:
@@ -242,7 +257,8 @@ class Simulator:
         return StepResult(
             model=model, t=T, x=Xs.T.copy(), tau=U, error=E, derror=dE, decoupling=den,
             events=events, status=status,
-            message=_message(status, float(T[-1]), self.stop, Xs[-1], model.n, stats, self.t_max),
+            message=_message(status, float(T[-1]), self.stop, Xs[-1], model.n, stats, self.t_max,
+                             events, self.gains),
             label=label, target_end=target_end, stats=stats,
             error_names=[f"{names[i]} - Phi{i + 1}" for i in self.idx],
             options={"gains": asdict(self.gains), "stop": asdict(self.stop), "t_max": self.t_max,

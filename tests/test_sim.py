@@ -211,3 +211,16 @@ def test_bad_simulation_input(ctu, l4):
         StopRule(scuff="maybe")
     with pytest.raises(ValueError, match="one constraint per actuated joint"):
         simulate_step(ctu, C.ConstraintSet({1: C.Constant(3.0)}, n=2), Q0, DQ0, Gains.thesis(1.0))
+
+
+def test_diverged_messages_say_why(ctu, l4):
+    fast = simulate_step(ctu, l4, Q0, np.r_[1e6, DQ0[1:]], Gains.thesis(100.0), t_max=0.25)
+    assert fast.status == "diverged" and "initial state already exceeds max_velocity" in fast.message
+    stiff = simulate_step(ctu, l4, Q0, DQ0, Gains.thesis(1e9), t_max=0.25, max_points=5000)
+    assert stiff.status == "diverged" and "too stiff for an explicit integrator" in stiff.message
+    blow = load_scenario("thesis-lagrange").run(stop_overrides={"foot_strike": False, "scuff": "continue"},
+                                                t_max=1.0)
+    assert "velocities go to infinity" in blow.message
+    over = load_scenario("thesis-lagrange4").run(stop_overrides={"foot_strike": False, "scuff": "continue"},
+                                                 t_max=5.0)
+    assert over.status == "fall" and "hip dropped below hip_min = 0.3 m" in over.message

@@ -277,7 +277,7 @@ def startup(n_cold: int, n_warm: int, attempts: int = 3) -> dict:
     """
     cold, warm = [], []
     for i in range(n_cold):
-        for attempt in range(attempts):
+        for _attempt in range(attempts):
             with tempfile.TemporaryDirectory(prefix="underwalk-bench-") as cache:
                 c = run_startup(cache)
                 if not c["generated"]:

@@ -12,7 +12,15 @@ from scipy.interpolate import CubicSpline, PPoly
 import underwalk.constraints as uc
 from underwalk import robots
 from underwalk.constraints import (
-    Bezier, Constant, ConstraintSet, Lagrange, Polynomial, Spline, check, fit_polynomial, preset,
+    Bezier,
+    Constant,
+    ConstraintSet,
+    Lagrange,
+    Polynomial,
+    Spline,
+    check,
+    fit_polynomial,
+    preset,
 )
 from underwalk.constraints._compiled import eval_packed
 from underwalk.errors import ParameterError, ShapeError

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
+import pinocchio_reference as pin_ref  # noqa: E402  (needs pinocchio, the test extra: a hard failure if missing)
 import pytest
 import sympy as sp
 from scipy.integrate import solve_ivp
 
 import underwalk as uw
 from underwalk import robots
-
-import pinocchio_reference as pin_ref  # noqa: E402  (needs pinocchio, the test extra: a hard failure if missing)
 
 
 def random_chain(rng, n):
@@ -37,7 +36,7 @@ def test_agrees_with_pinocchio_random_chains(n):
     # for the different orders of summation.
     rng = np.random.default_rng(100 + n)
     base = chain_model(n)
-    for trial in range(20):
+    for _trial in range(20):
         params = random_chain(rng, n)
         model = base.with_params(params)
         pm, pd = pin_ref.build(params)

@@ -149,7 +149,7 @@ def test_strip_frames_do_not_overlap(four):
     assert len(legs) == 12
     spans = [(min(a.get_xdata().min(), b.get_xdata().min()), max(a.get_xdata().max(), b.get_xdata().max()))
              for a, b in zip(legs[::2], legs[1::2])]
-    for (lo0, hi0), (lo1, hi1) in zip(spans, spans[1:]):
+    for (_lo0, hi0), (lo1, _hi1) in zip(spans, spans[1:]):
         assert hi0 < lo1
     dashed = [ln for ln in ax.get_lines() if ln.get_linestyle() == "--" and ln.get_color() == "black"]
     assert len(dashed) == 2  # the target end posture: stance and swing leg

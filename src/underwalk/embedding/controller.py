@@ -66,7 +66,7 @@ class EmbeddingController:
     """
 
     def __init__(self, coords: EmbeddingCoordinates, reference: Reference, feedback: TrackingFeedback,
-                 knee_gains: KneeGains = KneeGains()):
+                 knee_gains: KneeGains = KneeGains()):  # noqa: B008 (frozen, immutable)
         self.coords = coords
         self.reference = reference
         self.feedback = feedback

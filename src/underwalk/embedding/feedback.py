@@ -78,7 +78,7 @@ class KneeGains:
                 raise ParameterError(f"KneeGains.{nm} = {v!r}: must be finite and >= 0")
 
     @classmethod
-    def poles(cls, omega: float, zeta: float = 1.0) -> "KneeGains":
+    def poles(cls, omega: float, zeta: float = 1.0) -> KneeGains:
         if not (omega > 0 and zeta >= 0):
             raise ParameterError(f"KneeGains.poles: omega = {omega!r} must be > 0 and zeta = {zeta!r} >= 0")
         return cls(omega * omega, 2.0 * zeta * omega)

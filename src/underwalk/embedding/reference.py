@@ -42,8 +42,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import solve_ivp
 from numpy.polynomial import Chebyshev
+from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from ..errors import ParameterError

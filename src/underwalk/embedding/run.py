@@ -22,8 +22,8 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..model.dynamics import _vec
-from .coordinates import EmbeddingCoordinates
 from .controller import EmbeddingController
+from .coordinates import EmbeddingCoordinates
 from .feedback import DEFAULT_SCALES, DEFAULT_W_SCALE, KneeGains, lqr_feedback
 from .knees import END_POSTURE, START_POSTURE, KneeConstraints, design_knees
 from .reference import pseudo_passive_reference

@@ -233,7 +233,7 @@ def simulate_embedding(controller: EmbeddingController, q0, dq0, *, plant=None, 
             if not a > 0 >= b:
                 continue
             try:
-                ts = brentq(lambda s: g(s, dense(s)), solver.t_old, t, xtol=1e-14, rtol=1e-14)
+                ts = brentq(lambda s: g(s, dense(s)), solver.t_old, t, xtol=1e-14, rtol=1e-14)  # noqa: B023 (called here, inside the loop)
             except ValueError:
                 ts = t
             xs = dense(ts)

@@ -111,7 +111,7 @@ class Model:
 
         return derive(self.coords, self.params.actuated)
 
-    def with_params(self, params: ChainParams, name: str | None = None) -> "Model":
+    def with_params(self, params: ChainParams, name: str | None = None) -> Model:
         """Same structure, other parameters: reuses the compiled kernels."""
         if params.n != self.n or params.actuated != self.params.actuated:
             raise ParameterError("with_params needs the same number of links and actuation")
@@ -126,7 +126,7 @@ class Model:
         new._p.flags.writeable = False
         return new
 
-    def with_gravity(self, gravity: float) -> "Model":
+    def with_gravity(self, gravity: float) -> Model:
         return self.with_params(replace(self.params, gravity=gravity))
 
     def to_chain(self, q) -> np.ndarray:

@@ -9,8 +9,8 @@ kg m^2 about the link's centre of mass, gravity in m/s^2.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
@@ -68,7 +68,7 @@ class Link:
         for attr, v in (("length", L), ("mass", m), ("com", c), ("inertia", J)):
             object.__setattr__(self, attr, v)
 
-    def reversed(self, name: str | None = None) -> "Link":
+    def reversed(self, name: str | None = None) -> Link:
         """The same body walked from the other end (centre of mass ``length - com``)."""
         return Link(self.length, self.mass, self.length - self.com, self.inertia,
                     self.name if name is None else name)
@@ -133,7 +133,7 @@ class ChainParams:
     def from_arrays(cls, lengths: Sequence[float], masses: Sequence[float],
                     coms: Sequence[float], inertias: Sequence[float],
                     gravity: float = 9.81, actuated: Sequence[bool] | None = None,
-                    names: Sequence[str] | None = None) -> "ChainParams":
+                    names: Sequence[str] | None = None) -> ChainParams:
         """Build from per-link arrays; the arrays must all have length n."""
         arrays = {"lengths": lengths, "masses": masses, "coms": coms, "inertias": inertias}
         sizes = {}

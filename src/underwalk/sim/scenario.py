@@ -344,7 +344,7 @@ class Scenario:
 
         return tomli_w.dumps(self.data)
 
-    def with_changes(self, **tables) -> "Scenario":
+    def with_changes(self, **tables) -> Scenario:
         """A copy with some tables updated, e.g. ``with_changes(control={"gain": 1000})``."""
         data = copy.deepcopy(self.data)
         for table, values in tables.items():

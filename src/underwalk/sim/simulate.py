@@ -54,18 +54,18 @@ class Gains:
         object.__setattr__(self, "k2", k2)
 
     @classmethod
-    def thesis(cls, K: float, k: int = 3) -> "Gains":
+    def thesis(cls, K: float, k: int = 3) -> Gains:
         """The thesis's "gain K": ``k1 = k2 = K`` for each of ``k`` constraints."""
         return cls((K,) * k, (K,) * k)
 
     @classmethod
-    def poles(cls, omega: float, zeta: float = 1.0, k: int = 3) -> "Gains":
+    def poles(cls, omega: float, zeta: float = 1.0, k: int = 3) -> Gains:
         """Natural frequency ``omega`` [rad/s] and damping ``zeta``: ``k1 = omega^2``, ``k2 = 2 zeta omega``."""
         if not (omega > 0 and zeta >= 0):
             raise ParameterError(f"poles: omega = {omega!r} must be > 0 and zeta = {zeta!r} >= 0")
         return cls((omega * omega,) * k, (2 * zeta * omega,) * k)
 
-    def resized(self, k: int) -> "Gains":
+    def resized(self, k: int) -> Gains:
         if len(self.k1) == k:
             return self
         if len(set(self.k1)) == 1 and len(set(self.k2)) == 1:   # the same gain for every joint

@@ -28,8 +28,16 @@ whatever the backend.
 """
 
 from .animation import AnimationWriterError, animate
-from .plots import (plot_angles, plot_comparison, plot_constraint_functions, plot_foot, plot_overview,
-                    plot_torques, plot_tracking, plot_velocities)
+from .plots import (
+                    plot_angles,
+                    plot_comparison,
+                    plot_constraint_functions,
+                    plot_foot,
+                    plot_overview,
+                    plot_torques,
+                    plot_tracking,
+                    plot_velocities,
+)
 from .save import save_figures
 from .stick import step_strip
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import matplotlib
-
 from matplotlib.figure import Figure
 
 STANCE = "tab:blue"      # stance leg

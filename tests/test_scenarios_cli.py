@@ -220,3 +220,14 @@ def test_sweep_command_resumes_and_notices_edited_files(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "resumed" not in text and "time_limit" in text
     assert main(["sweep", str(sc), "--dq1", "1;2"]) == 2
+
+
+def test_command_registry_catches_a_missing_module():
+    from underwalk.cli import main as cli_main
+
+    cli_main._check_command_modules(cli_main.COMMANDS)          # every listed module exists
+    with pytest.raises(ImportError, match="'no_such_command'"):
+        cli_main._check_command_modules(["no_such_command"])
+    helptext = cli_main.build_parser().format_help()
+    for name in cli_main.COMMANDS:                               # and each registered a subcommand
+        assert name.replace("_", "-") in helptext

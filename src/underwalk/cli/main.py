@@ -1,13 +1,35 @@
-"""``underwalk`` command line: a thin ``main(argv) -> int`` over library calls."""
+"""``underwalk`` command line: a thin ``main(argv) -> int`` over library calls.
+
+Commands live here or in their own modules: each name in :data:`COMMANDS` is a
+module ``underwalk.cli.<name>`` providing ``register(subparsers)``, which adds
+its subparser and sets ``func`` (a callable ``args -> int``). Adding a command
+is one new module and one line in :data:`COMMANDS`.
+"""
 
 from __future__ import annotations
 
 import argparse
+import importlib
+import importlib.util
 import sys
 
 from ..errors import UnderwalkError
 
-__all__ = ["main", "entry"]
+__all__ = ["main", "entry", "build_parser", "COMMANDS"]
+
+#: Modules under ``underwalk.cli`` that register further commands (one per line, in help order).
+COMMANDS: list[str] = [
+]
+
+
+def _check_command_modules(names) -> None:
+    """Fail at import if a listed command module does not exist (a typo in :data:`COMMANDS`)."""
+    for name in names:
+        if importlib.util.find_spec(f"{__package__}.{name}") is None:
+            raise ImportError(f"underwalk.cli.COMMANDS lists {name!r} but underwalk/cli/{name}.py does not exist")
+
+
+_check_command_modules(COMMANDS)
 
 
 def _robot_show(args) -> int:
@@ -245,6 +267,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--fresh", action="store_true", help="recompute every run (default: resume)")
     rep.add_argument("--no-animation", action="store_true", help="skip the GIF")
     rep.set_defaults(func=_reproduce)
+    for name in COMMANDS:
+        importlib.import_module(f"{__package__}.{name}").register(sub)
     return parser
 
 

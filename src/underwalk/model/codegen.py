@@ -375,10 +375,13 @@ def templated_module(model, template: Path, prefix: str, imports: str, extra_sou
     Acrobot-embedding controller.
     """
     gen_name = model.kernel_path.stem
-    key = (gen_name, str(template))
+    templates = (template,) if isinstance(template, (str, Path)) else tuple(template)
+    key = (gen_name, tuple(str(t) for t in templates))
     if key in _TEMPLATED:
         return _TEMPLATED[key]
-    text = Path(template).read_text()
+    # several templates are concatenated in order (e.g. a controller, then the integrator that calls it)
+    text = "\n\n".join(Path(t).read_text() for t in templates)
+    template = templates[-1]
     h = hashlib.sha256()
     h.update(gen_name.encode())
     h.update(text.encode())

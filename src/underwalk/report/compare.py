@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..sim.io import save_trajectory, to_jsonable
+from ._figures import save_figure as _save
 from .document import Document
 
 __all__ = ["run_comparison", "comparison_statements", "write_comparison", "add_comparison_section"]
@@ -115,7 +116,6 @@ def _table(three, emb):
 def add_comparison_section(doc: Document, figs: Path, three, emb, level: int = 2) -> list[dict]:
     """Append the comparison (figures, table, statements) to a report."""
     from .. import viz
-    from .reproduce import _save
 
     x0 = emb.x[:, 0]
     doc.h(level, "Three virtual constraints against the Acrobot embedding (thesis 4.3)")

@@ -22,6 +22,7 @@ from pathlib import Path
 
 from ..sim.io import to_jsonable
 from ..sim.scenario import load_scenario
+from ._figures import save_figure as _save
 from .document import Document
 
 __all__ = ["RunSpec", "thesis_runs", "run_sweep", "reproduce"]
@@ -256,18 +257,6 @@ def observations(S) -> list[dict]:
 
 
 # ---------------------------------------------------------------------------- figures
-
-
-def _save(drawn, path):
-    """Save what a viz function returned (a Figure, an Axes, or a list of Axes)."""
-    if isinstance(drawn, (list, tuple)):
-        drawn = drawn[0]
-    fig = drawn if hasattr(drawn, "savefig") else drawn.figure
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
-    return path
 
 
 def _sweep_figure(S, path):

@@ -1,0 +1,744 @@
+"""Export the k-constraint virtual-constraint controller as plain C99.
+
+The generated ``uw_control(q, dq, tau)`` is the controller of thesis
+(4.3)-(4.9) with a general phase variable ``theta = c . q``. With ``u`` the
+unactuated coordinate (``ConstraintSet.phase_index``), ``a`` running over the
+constrained (actuated) coordinates and ``h = C(q, dq) dq + G(q)``::
+
+    theta = c.q,  dtheta = c.dq;  Phi, Phi', Phi'' at theta
+    e_a = q_a - Phi_a,  de_a = dq_a - Phi_a' dtheta
+    w_a = Phi_a'' dtheta^2 - k1_a e_a - k2_a de_a                    (4.3)-(4.5)
+    den = D_uu (1 - sum_a c_a Phi_a') / c_u + sum_a D_ua Phi_a'
+    num = h_u + sum_a D_ua w_a - D_uu (sum_a c_a w_a) / c_u
+    ddtheta = -num / den                                             (4.9)
+    ddq_a = w_a + Phi_a' ddtheta,  ddq_u = (ddtheta - sum_a c_a ddq_a) / c_u
+    tau_a = (D ddq + h)_a                                            (4.8)
+
+The unactuated row of ``D ddq + h = B tau`` (zero torque) gives ``ddtheta``;
+for ``c = e_u`` (the default) this is exactly (4.9), ``den = d11 + d1a.Phi'``.
+The mass matrix and the bias come from the SymPy model
+(:attr:`underwalk.model.dynamics.Model.symbolic`), common-subexpression
+eliminated and printed with SymPy's C99 printer; the sines and cosines of sums
+of joint angles are rewritten through the absolute link angles (n sine/cosine
+pairs per call). The parameters are one ``static const`` array printed with 17
+significant digits (exact round trip of the doubles). The constraints are the
+piecewise polynomials of :meth:`ConstraintSet.packed`, evaluated with the same
+binary search and Horner pass as :func:`underwalk.constraints._compiled.eval_packed`.
+
+The generated code allocates nothing, has no mutable globals and calls only
+``sin`` and ``cos`` from libm (``isfinite`` is a C99 classification macro).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ParameterError, ShapeError
+
+__all__ = ["export_c", "CExport", "RETURN_CODES"]
+
+#: Return codes of ``uw_control`` (name, value, meaning). ``>= 0``: ``tau`` is valid.
+RETURN_CODES = (
+    ("UW_OK", 0, "tau holds the controller torques"),
+    ("UW_SATURATED", 1, "tau is valid but at least one torque was clipped to +-max_torque"
+                        " (only when exported with max_torque)"),
+    ("UW_ERR_NONFINITE", -1, "an entry of q or dq is NaN or infinite; tau set to zero"),
+    ("UW_ERR_OUT_OF_RANGE", -2, "theta = c.q is outside the constraints' domain widened by the margin;"
+                                " tau set to zero"),
+    ("UW_ERR_SINGULAR", -3, "|den| < singular_tol * D_uu: the constraints cannot be enforced at this"
+                            " state (thesis 4.1.1); tau set to zero"),
+    ("UW_ERR_OVERFLOW", -4, "a torque came out non-finite (finite but huge inputs); tau set to zero"),
+)
+
+FILES = ("underwalk_controller.h", "underwalk_controller.c", "main.c", "Makefile", "README.md")
+_ALLOWED_CALLS = {"sin", "cos", "sqrt", "isfinite", "uw_mass_bias", "uw_constraints", "uw_control"}
+
+
+@dataclass(frozen=True)
+class CExport:
+    """What :func:`export_c` wrote.
+
+    Attributes
+    ----------
+    out_dir : Path
+    files : tuple of Path
+        The generated files (header, source, ``main.c``, ``Makefile``, ``README.md``).
+    n_q, n_tau : int
+        Lengths of ``q``/``dq`` and of ``tau``.
+    coordinates : tuple of str
+        Robot coordinate names, the order of ``q`` and ``dq``.
+    actuated : tuple of int
+        0-based robot coordinates driven by ``tau[0..n_tau-1]``, in order.
+    phase : tuple of float
+        ``c`` of ``theta = c . q``, length ``n_q``.
+    domain : tuple of float
+        The constraints' domain ``(lo, hi)`` in ``theta`` [rad].
+    theta_range : tuple of float
+        ``(lo - margin, hi + margin)``: outside it ``uw_control`` returns ``UW_ERR_OUT_OF_RANGE``.
+    singular_tol : float
+    max_torque : tuple of float or None
+        Per actuated joint [N m].
+    """
+
+    out_dir: Path
+    files: tuple
+    n_q: int
+    n_tau: int
+    coordinates: tuple
+    actuated: tuple
+    phase: tuple
+    domain: tuple
+    theta_range: tuple
+    singular_tol: float
+    max_torque: tuple | None
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def _number(v, what: str) -> float:
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{what} = {v!r}: must be a number") from None
+    if not math.isfinite(x):
+        raise ParameterError(f"{what} = {x!r}: must be finite")
+    return x
+
+
+def _vector(v, size: int, what: str) -> tuple[float, ...]:
+    try:
+        a = np.asarray(v, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ShapeError(f"{what} = {v!r}: must be {size} numbers") from None
+    if a.ndim == 0:
+        a = np.full(size, float(a))
+    if a.shape != (size,):
+        raise ShapeError(f"{what} must have {size} entries, got shape {a.shape}")
+    for i, x in enumerate(a.tolist()):
+        if not math.isfinite(x):
+            raise ParameterError(f"{what}[{i}] = {x!r}: must be finite")
+    return tuple(float(x) for x in a)
+
+
+def _check_inputs(model, constraints, gains, phase, max_torque, margin, singular_tol):
+    from ..constraints import ConstraintSet
+    from ..model.dynamics import Model
+
+    if not isinstance(model, Model):
+        raise ParameterError(f"model = {model!r}: must be an underwalk Model")
+    if not isinstance(constraints, ConstraintSet):
+        raise ParameterError(f"constraints = {constraints!r}: must be a ConstraintSet")
+    n = model.n
+    if constraints.n != n:
+        raise ParameterError(f"constraints {constraints.name!r} are for {constraints.n} coordinates;"
+                             f" {model.name} has {n}")
+    if tuple(constraints.indices) != tuple(model.actuated_indices):
+        raise ParameterError(
+            f"constraints {constraints.name!r} constrain coordinates {constraints.indices} but {model.name}"
+            f" actuates {model.actuated_indices}: one constraint per actuated joint")
+    k = constraints.k
+    try:
+        k1, k2 = gains.k1, gains.k2
+    except AttributeError:
+        raise ParameterError(f"gains = {gains!r}: must have k1 and k2 (underwalk.sim.simulate.Gains)") from None
+    if hasattr(gains, "resized"):
+        gains = gains.resized(k)
+        k1, k2 = gains.k1, gains.k2
+    k1 = _vector(k1, k, "gains.k1")
+    k2 = _vector(k2, k, "gains.k2")
+    for name, arr in (("gains.k1", k1), ("gains.k2", k2)):
+        for i, v in enumerate(arr):
+            if v < 0:
+                raise ParameterError(f"{name}[{i}] = {v!r}: must be >= 0")
+    u = constraints.phase_index
+    if phase is None:
+        c = tuple(1.0 if j == u else 0.0 for j in range(n))
+    else:
+        c = _vector(phase, n, "phase")
+        if np.ndim(phase) == 0:
+            raise ShapeError(f"phase = {phase!r}: must be a vector c of {n} numbers (theta = c . q)")
+        if c[u] == 0.0:
+            raise ParameterError(f"phase[{u}] = 0: the phase theta = c . q must depend on the unactuated"
+                                 f" coordinate {model.coords.names[u]} (c_u != 0)")
+    if max_torque is None:
+        lim = None
+    else:
+        lim = _vector(max_torque, k, "max_torque")
+        for i, v in enumerate(lim):
+            if not v > 0:
+                raise ParameterError(f"max_torque[{i}] = {v!r} N m: must be > 0")
+    margin = _number(margin, "margin")
+    if margin < 0:
+        raise ParameterError(f"margin = {margin!r} rad: must be >= 0")
+    singular_tol = _number(singular_tol, "singular_tol")
+    if not 0 <= singular_tol < 1:
+        raise ParameterError(f"singular_tol = {singular_tol!r}: must be in [0, 1)")
+    return k1, k2, c, lim, margin, singular_tol
+
+
+# --------------------------------------------------------------------------- printing
+
+
+def _lit(x: float) -> str:
+    """A double literal that reads back to exactly ``x`` (17 significant digits)."""
+    s = format(float(x), ".17g")
+    if not any(ch in s for ch in ".eEn"):
+        s += ".0"
+    return s
+
+
+def _printer():
+    from sympy.printing.c import C99CodePrinter
+
+    class _Printer(C99CodePrinter):
+        """C99 printer whose powers are products (no ``pow`` from libm)."""
+
+        def _print_Pow(self, expr):
+            base, ex = expr.as_base_exp()
+            if ex.is_Integer and int(ex) != 0:
+                e = int(ex)
+                b = self.parenthesize(base, 100)
+                prod = "*".join([b] * abs(e))
+                return f"({prod})" if e > 0 else f"(1.0/({prod}))"
+            if ex == 0.5 or (ex.is_Rational and ex.p == 1 and ex.q == 2):
+                return f"sqrt({self._print(base)})"
+            raise ParameterError(f"export: the model has a power {expr} that the C export cannot print"
+                                 " without pow()")
+
+    return _Printer()
+
+
+def _absolute_trig(exprs, sm):
+    """Rewrite sin/cos of sums of consecutive chain angles through the absolute link angles.
+
+    ``theta_{a+1} + ... + theta_b = phi_b - phi_a`` with ``phi_i`` the absolute
+    angle of link ``i`` (``phi_{-1} = 0``), then the angle-difference formulas.
+    Returns the new expressions and ``(name, expression)`` pairs for ``ph_i``,
+    ``s_i = sin(ph_i)``, ``c_i = cos(ph_i)``.
+    """
+    import sympy as sp
+
+    n = sm.n
+    inv = sm.coords.inverse
+    chain_of = {sm.q[inv[j]]: j for j in range(n)}
+    S = [sp.Symbol(f"s{i}") for i in range(n)]
+    Cs = [sp.Symbol(f"c{i}") for i in range(n)]
+    used: set[int] = set()
+
+    def split(arg):
+        idx = []
+        for t in sp.Add.make_args(arg):
+            if t not in chain_of:
+                return None
+            idx.append(chain_of[t])
+        idx.sort()
+        if idx != list(range(idx[0], idx[-1] + 1)):
+            return None
+        return idx[0] - 1, idx[-1]
+
+    reps = {}
+    for e in exprs:
+        for f in e.atoms(sp.sin, sp.cos):
+            if f in reps:
+                continue
+            ab = split(f.args[0])
+            if ab is None:
+                continue
+            a, b = ab
+            used.add(b)
+            if a < 0:
+                reps[f] = S[b] if isinstance(f, sp.sin) else Cs[b]
+            else:
+                used.add(a)
+                reps[f] = (S[b] * Cs[a] - Cs[b] * S[a]) if isinstance(f, sp.sin) else (Cs[b] * Cs[a] + S[b] * S[a])
+    new = [e.xreplace(reps) for e in exprs]
+    header = []
+    for i in sorted(used):
+        ph = sp.Symbol(f"ph{i}")
+        header.append((ph, sp.Add(*[sm.q[inv[j]] for j in range(i + 1)])))
+        header.append((S[i], sp.sin(ph)))
+        header.append((Cs[i], sp.cos(ph)))
+    return new, header
+
+
+def _model_function(model) -> tuple[str, str]:
+    """C source of ``uw_mass_bias`` and of the parameter array (D upper triangle + h, CSE)."""
+    import sympy as sp
+
+    sm = model.symbolic
+    n = sm.n
+    upper = [(i, j) for i in range(n) for j in range(i, n)]
+    exprs = [sm.D[i, j] for i, j in upper] + list(sm.bias)
+    exprs, header = _absolute_trig(exprs, sm)
+    names = {}
+    for i, s in enumerate(sm.q):
+        names[s] = sp.Symbol(f"q[{i}]")
+    for i, s in enumerate(sm.dq):
+        names[s] = sp.Symbol(f"dq[{i}]")
+    for i, s in enumerate(sm.params):
+        names[s] = sp.Symbol(f"uw_p[{i}]")
+    exprs = [e.xreplace(names) for e in exprs]
+    header = [(s, e.xreplace(names)) for s, e in header]
+    reps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("x"), optimizations="basic")
+    pr = _printer()
+    body = [f"    const double {s} = {pr.doprint(e)};" for s, e in header]
+    body += [f"    const double {s} = {pr.doprint(e)};" for s, e in reps]
+    for (i, j), e in zip(upper, reduced[: len(upper)]):
+        body.append(f"    D[{i}][{j}] = {pr.doprint(e)};")
+        if i != j:
+            body.append(f"    D[{j}][{i}] = D[{i}][{j}];")
+    for i, e in enumerate(reduced[len(upper):]):
+        body.append(f"    h[{i}] = {pr.doprint(e)};")
+    text = "\n".join(body)
+    calls = set(re.findall(r"\b([A-Za-z_]\w*)\s*\(", text))
+    if not calls <= _ALLOWED_CALLS:
+        raise ParameterError(f"export: the model code calls {sorted(calls - _ALLOWED_CALLS)}, outside sin/cos/sqrt")
+    func = ("/* D(q) and h = C(q, dq) dq + G(q) of the Euler-Lagrange model (thesis 3.53, 4.1), robot coordinates. */\n"
+            "static void uw_mass_bias(const double *q, const double *dq, double D[UW_N_Q][UW_N_Q], double h[UW_N_Q])\n"
+            "{\n" + text + "\n}\n")
+    vec = model.p
+    labels = ([f"l_{i + 1} [m]" for i in range(n)] + [f"m_{i + 1} [kg]" for i in range(n)]
+              + [f"c_{i + 1} [m]" for i in range(n)] + [f"I_{i + 1} [kg m^2]" for i in range(n)] + ["g [m/s^2]"])
+    if len(labels) != vec.size:
+        raise ParameterError(f"export: {model.name} has {vec.size} packed parameters, expected {len(labels)}")
+    rows = [f"    {_lit(v)}{',' if i + 1 < vec.size else ''}  /* {lab} */"
+            for i, (v, lab) in enumerate(zip(vec.tolist(), labels))]
+    params = (f"/* Model parameters (ChainParams.vector(): lengths, masses, centres of mass, inertias in chain order,"
+              f" gravity). */\nstatic const double uw_p[{vec.size}] = {{\n" + "\n".join(rows) + "\n};\n")
+    return func, params
+
+
+def _array(values, fmt=_lit) -> str:
+    if isinstance(values, np.ndarray) and values.ndim > 1:
+        return "{" + ", ".join(_array(v, fmt) for v in values) + "}"
+    return "{" + ", ".join(fmt(v) for v in np.asarray(values).tolist()) + "}"
+
+
+# --------------------------------------------------------------------------- templates
+
+_HEADER = """\
+/* underwalk_controller.h: virtual-constraint controller @TITLE@.
+ * Generated by underwalk @VERSION@ (underwalk.export.export_c): do not edit, export again.
+ *
+ * Robot: @ROBOT@; constraints: @CONSTRAINTS@.
+ * q and dq are in the robot's coordinates, in this order: @COORDS@ [rad, rad/s].
+ * tau[i] is the torque of the actuated joint @ACTUATED@ [N m].
+ * Phase variable: theta = @THETA@ [rad]; designed domain [@LO@, @HI@] rad,
+ * accepted with a margin of @MARGIN@ rad.
+ */
+#ifndef UNDERWALK_CONTROLLER_H
+#define UNDERWALK_CONTROLLER_H
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define UW_N_Q @NQ@
+#define UW_N_TAU @NTAU@
+static const int uw_n_q = UW_N_Q;      /* length of q and dq */
+static const int uw_n_tau = UW_N_TAU;  /* length of tau */
+
+/* Return codes of uw_control: >= 0 means tau is valid, < 0 means tau was set to zero. */
+@CODES@
+
+/* Torques of the virtual-constraint controller (thesis 4.3-4.9) at the state (q, dq).
+ *
+ * q, dq: UW_N_Q entries each, read only; tau: UW_N_TAU entries, written.
+ * Returns @RETURNS@ or one of the UW_ERR_* codes above.
+ * Pure function: no allocation, no global state; safe to call from any thread.
+ */
+int uw_control(const double *q, const double *dq, double *tau);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* UNDERWALK_CONTROLLER_H */
+"""
+
+_SOURCE = """\
+/* underwalk_controller.c: virtual-constraint controller @TITLE@.
+ * Generated by underwalk @VERSION@ (underwalk.export.export_c): do not edit, export again.
+ *
+ * Control law (thesis 4.3-4.9 with the phase theta = c.q; u the unactuated coordinate,
+ * a over the constrained ones, h = C(q, dq) dq + G(q)):
+ *   e_a = q_a - Phi_a(theta), de_a = dq_a - Phi_a'(theta) dtheta
+ *   w_a = Phi_a'' dtheta^2 - k1_a e_a - k2_a de_a
+ *   den = D_uu (1 - sum_a c_a Phi_a') / c_u + sum_a D_ua Phi_a'
+ *   num = h_u + sum_a D_ua w_a - D_uu (sum_a c_a w_a) / c_u
+ *   ddtheta = -num / den, ddq_a = w_a + Phi_a' ddtheta, ddq_u = (ddtheta - sum_a c_a ddq_a) / c_u
+ *   tau_a = (D ddq + h)_a
+ * Only sin and cos are called from libm; nothing is allocated; every global is const.
+ */
+#include <math.h>
+
+#include "underwalk_controller.h"
+
+#define UW_K @NTAU@       /* number of constraints = actuated joints */
+#define UW_U @U@       /* the unactuated coordinate (0-based) */
+#define UW_NB @NB@      /* breaks per constraint (padded) */
+#define UW_ORDER @ORDER@   /* polynomial order (degree + 1, padded) */
+
+/* Constrained coordinates, in the order of tau. */
+static const int uw_idx[UW_K] = @IDX@;
+/* Phase theta = sum_j uw_c[j] q[j]; c_u = uw_c[UW_U] != 0. */
+static const double uw_c[UW_N_Q] = @C@;
+/* Error-dynamics gains e'' + k2 e' + k1 e = 0 per constraint (thesis 4.3). */
+static const double uw_k1[UW_K] = @K1@;
+static const double uw_k2[UW_K] = @K2@;
+@LIMITS@
+/* The constraints Phi_a(theta) as piecewise polynomials (ConstraintSet.packed()):
+ * on piece j, Phi_a = sum_p uw_coefs[a][j][p] (theta - uw_breaks[a][j])^p. */
+static const int uw_nbreaks[UW_K] = @NBR@;
+static const double uw_breaks[UW_K][UW_NB] = @BREAKS@;
+static const double uw_coefs[UW_K][UW_NB - 1][UW_ORDER] = @COEFS@;
+
+@PARAMS@
+@MODEL@
+/* Phi, Phi', Phi'' of every constraint at theta: binary search for the piece (the first piece
+ * below the first break, the last above the last break), then one Horner pass. */
+static void uw_constraints(double theta, double phi[UW_K], double dphi[UW_K], double ddphi[UW_K])
+{
+    int i, j, lo, hi, mid;
+    double t, p, d, dd;
+    for (i = 0; i < UW_K; ++i) {
+        lo = 0;
+        hi = uw_nbreaks[i] - 2;
+        while (lo < hi) {              /* hi - lo at least halves: at most log2(UW_NB) passes */
+            mid = (lo + hi + 1) / 2;
+            if (uw_breaks[i][mid] <= theta) {
+                lo = mid;
+            } else {
+                hi = mid - 1;
+            }
+        }
+        t = theta - uw_breaks[i][lo];
+        p = uw_coefs[i][lo][UW_ORDER - 1];
+        d = 0.0;
+        dd = 0.0;
+        for (j = UW_ORDER - 2; j >= 0; --j) {
+            dd = dd * t + d;
+            d = d * t + p;
+            p = p * t + uw_coefs[i][lo][j];
+        }
+        phi[i] = p;
+        dphi[i] = d;
+        ddphi[i] = 2.0 * dd;
+    }
+}
+
+int uw_control(const double *q, const double *dq, double *tau)
+{
+    double D[UW_N_Q][UW_N_Q], h[UW_N_Q], ddq[UW_N_Q];
+    double phi[UW_K], dphi[UW_K], ddphi[UW_K], w[UW_K];
+    double theta = 0.0, dtheta = 0.0, cw = 0.0, cdphi = 0.0;
+    double duu, num, den, ddtheta, s, e, de;
+    int i, j, a, b;
+@SATDECL@
+    for (a = 0; a < UW_K; ++a) {
+        tau[a] = 0.0;
+    }
+    for (i = 0; i < UW_N_Q; ++i) {
+        if (!isfinite(q[i]) || !isfinite(dq[i])) {
+            return UW_ERR_NONFINITE;
+        }
+        theta += uw_c[i] * q[i];
+        dtheta += uw_c[i] * dq[i];
+    }
+@RANGE@
+    uw_mass_bias(q, dq, D, h);
+    uw_constraints(theta, phi, dphi, ddphi);
+    for (a = 0; a < UW_K; ++a) {
+        j = uw_idx[a];
+        e = q[j] - phi[a];
+        de = dq[j] - dphi[a] * dtheta;
+        w[a] = ddphi[a] * dtheta * dtheta - uw_k1[a] * e - uw_k2[a] * de;
+        cw += uw_c[j] * w[a];
+        cdphi += uw_c[j] * dphi[a];
+    }
+    duu = D[UW_U][UW_U];
+    num = h[UW_U];
+    den = duu * (1.0 - cdphi) / uw_c[UW_U];
+    for (a = 0; a < UW_K; ++a) {
+        j = uw_idx[a];
+        num += D[UW_U][j] * w[a];
+        den += D[UW_U][j] * dphi[a];
+    }
+    num -= duu * cw / uw_c[UW_U];
+    if ((den < 0.0 ? -den : den) < @TOL@ * duu) {
+        return UW_ERR_SINGULAR;
+    }
+    ddtheta = -num / den;
+    s = ddtheta;
+    for (a = 0; a < UW_K; ++a) {
+        j = uw_idx[a];
+        ddq[j] = w[a] + dphi[a] * ddtheta;
+        s -= uw_c[j] * ddq[j];
+    }
+    ddq[UW_U] = s / uw_c[UW_U];
+    for (a = 0; a < UW_K; ++a) {
+        j = uw_idx[a];
+        s = D[j][UW_U] * ddq[UW_U] + h[j];
+        for (b = 0; b < UW_K; ++b) {
+            s += D[j][uw_idx[b]] * ddq[uw_idx[b]];
+        }
+        tau[a] = s;
+    }
+    for (a = 0; a < UW_K; ++a) {
+        if (!isfinite(tau[a])) {
+            for (b = 0; b < UW_K; ++b) {
+                tau[b] = 0.0;
+            }
+            return UW_ERR_OVERFLOW;
+        }
+    }
+@SATURATE@
+}
+"""
+
+_MAIN = """\
+/* main.c: example use of uw_control. Reads states from stdin and prints torques.
+ *
+ * Input: whitespace-separated numbers, UW_N_Q values of q then UW_N_Q values of dq per state
+ * (robot coordinates @COORDS@; "nan" and "inf" are read as such).
+ * Output: one line per state: the return code of uw_control, then the UW_N_TAU torques [N m]
+ * with 17 significant digits. Exit status 0, or 1 when the input ends inside a state or holds
+ * something that is not a number.
+ * Build: cc -std=c99 -O2 -o uw_main main.c underwalk_controller.c -lm
+ */
+#include <stdio.h>
+
+#include "underwalk_controller.h"
+
+int main(void)
+{
+    double x[2 * UW_N_Q], tau[UW_N_TAU];
+    long state = 0;
+    int i, got, rc;
+    for (;;) {                      /* one pass per state; ends at the end of the input */
+        for (i = 0; i < 2 * UW_N_Q; ++i) {
+            got = scanf("%lf", &x[i]);
+            if (got != 1) {
+                break;
+            }
+        }
+        if (i == 0 && got == EOF) {
+            return 0;
+        }
+        if (i < 2 * UW_N_Q) {
+            fprintf(stderr, "uw_main: state %ld: expected %d numbers (q then dq), read %d\\n",
+                    state + 1, 2 * uw_n_q, i);
+            return 1;
+        }
+        rc = uw_control(x, x + UW_N_Q, tau);
+        printf("%d", rc);
+        for (i = 0; i < uw_n_tau; ++i) {
+            printf(" %.17g", tau[i]);
+        }
+        printf("\\n");
+        ++state;
+    }
+}
+"""
+
+_MAKEFILE = """\
+# Generated by underwalk.export: builds the shared library and the stdin/stdout example.
+CC ?= cc
+CFLAGS ?= -std=c99 -O2 -Wall -Wextra -pedantic
+
+all: libunderwalk_controller.so uw_main
+
+libunderwalk_controller.so: underwalk_controller.c underwalk_controller.h
+\t$(CC) $(CFLAGS) -fPIC -shared -o $@ underwalk_controller.c -lm
+
+uw_main: main.c underwalk_controller.c underwalk_controller.h
+\t$(CC) $(CFLAGS) -o $@ main.c underwalk_controller.c -lm
+
+clean:
+\trm -f libunderwalk_controller.so uw_main
+
+.PHONY: all clean
+"""
+
+_README = """\
+# Exported controller: @TITLE@
+
+Generated by underwalk @VERSION@ (`underwalk export ... --lang c`). Do not edit:
+export again. Plain C99; no allocation, no mutable globals, only `sin`/`cos`
+from libm.
+
+* Robot: @ROBOT@
+* Constraints: @CONSTRAINTS@ (@K@ constraints, piecewise polynomials)
+* Gains (e'' + k2 e' + k1 e = 0, thesis 4.3): k1 = @K1@, k2 = @K2@
+* Phase variable: theta = @THETA@ [rad]; designed domain [@LO@, @HI@] rad;
+  `uw_control` accepts theta in [@TLO@, @THI@] (margin @MARGIN@ rad)
+* Singularity test: |den| < @TOL@ * D_uu
+* Saturation: @SAT@
+
+## Files
+
+| file | what |
+|---|---|
+| `underwalk_controller.h` | `uw_control`, the sizes `uw_n_q`, `uw_n_tau` (`UW_N_Q`, `UW_N_TAU`), the return codes |
+| `underwalk_controller.c` | the controller: model D(q), C dq + G, the constraints, the feedback law |
+| `main.c` | example: reads states (q then dq) from stdin, prints the return code and the torques |
+| `Makefile` | `make` builds `libunderwalk_controller.so` and `uw_main` |
+
+## Interface
+
+`q`, `dq`: @NQ@ entries in the robot's coordinates, in this order: @COORDS@ [rad, rad/s].
+`tau`: @NTAU@ torques [N m] of the actuated coordinates @ACTUATED@, in this order.
+
+| code | value | meaning |
+|---|---|---|
+@CODETABLE@
+
+## Build
+
+    cc -std=c99 -O2 -fPIC -shared -o libunderwalk_controller.so underwalk_controller.c -lm
+    cc -std=c99 -O2 -o uw_main main.c underwalk_controller.c -lm
+
+or `make`. Example:
+
+    echo "@EXAMPLE@" | ./uw_main
+"""
+
+
+def _theta_text(c, names) -> str:
+    terms = []
+    for cj, nm in zip(c, names):
+        if cj == 0.0:
+            continue
+        terms.append(nm if cj == 1.0 else f"{cj:.17g}*{nm}")
+    return " + ".join(terms)
+
+
+def export_c(model, constraints, gains, out_dir, *, phase=None, max_torque=None, margin: float = 0.05,
+             singular_tol: float = 1e-6, title: str = "") -> CExport:
+    """Write the virtual-constraint controller as a C99 library with an example program.
+
+    Parameters
+    ----------
+    model : Model
+        The robot the controller believes in (its D(q), C dq + G and parameters).
+    constraints : ConstraintSet
+        One constraint per actuated coordinate (thesis 4.1.1); evaluated at ``theta``.
+    gains : Gains
+        ``k1``, ``k2`` per constraint (a single value is repeated, as in
+        :meth:`underwalk.sim.simulate.Gains.resized`).
+    out_dir : str or Path
+        Folder to write (created; the five generated files are overwritten).
+    phase : array_like, shape (n,), optional
+        ``c`` of the phase ``theta = c . q``; default ``e_u`` (the unactuated
+        coordinate, the thesis's ``q1``). ``c_u`` must be nonzero.
+    max_torque : float or array_like, shape (k,), optional
+        Torque limit per actuated joint [N m]; torques are clipped to
+        ``[-max_torque, max_torque]`` and ``uw_control`` returns ``UW_SATURATED``.
+    margin : float
+        [rad] ``uw_control`` accepts ``theta`` in ``[lo - margin, hi + margin]``
+        of ``constraints.domain`` (the polynomials extrapolate that far); outside
+        it returns ``UW_ERR_OUT_OF_RANGE``. Default 0.05 rad (about 3 degrees).
+    singular_tol : float
+        ``UW_ERR_SINGULAR`` when ``|den| < singular_tol * D_uu``; default as
+        :class:`underwalk.sim.simulate.StopRule`.
+    title : str
+        Shown in the generated comments (e.g. the scenario name).
+
+    Returns
+    -------
+    CExport
+        The files written and the interface (sizes, coordinate names, ranges).
+
+    Raises
+    ------
+    ParameterError, ShapeError
+        Constraints that do not match the model's actuation, bad gains, a phase
+        with ``c_u = 0``, a non-positive torque limit, a negative margin.
+    """
+    import underwalk
+
+    k1, k2, c, lim, margin, singular_tol = _check_inputs(model, constraints, gains, phase, max_torque, margin,
+                                                         singular_tol)
+    n = model.n
+    k = constraints.k
+    u = constraints.phase_index
+    names = tuple(model.coords.names)
+    idx = tuple(int(i) for i in constraints.indices)
+    br, nbr, cf = constraints.packed()
+    lo, hi = constraints.domain
+    tlo, thi = lo - margin, hi + margin
+    title = title or f"{model.name}, {constraints.name or 'constraints'}"
+    theta_txt = _theta_text(c, names)
+    func, params = _model_function(model)
+
+    codes = "\n".join(f"#define {nm} {val if val >= 0 else f'({val})'}  /* {text} */" for nm, val, text in RETURN_CODES
+                      if lim is not None or nm != "UW_SATURATED")
+    range_lines = []
+    if math.isfinite(tlo):
+        range_lines.append(f"theta < {_lit(tlo)}")
+    if math.isfinite(thi):
+        range_lines.append(f"theta > {_lit(thi)}")
+    rng = ""
+    if range_lines:
+        rng = (f"    /* designed domain [{lo!r}, {hi!r}] rad, margin {margin!r} rad */\n"
+               f"    if ({' || '.join(range_lines)}) {{\n        return UW_ERR_OUT_OF_RANGE;\n    }}")
+    if lim is None:
+        limits, satdecl, saturate = "", "", "    return UW_OK;"
+    else:
+        limits = f"/* Torque limits [N m] per actuated joint. */\nstatic const double uw_tau_max[UW_K] = {_array(lim)};\n"
+        satdecl = "    int saturated = 0;"
+        saturate = ("    for (a = 0; a < UW_K; ++a) {\n"
+                    "        if (tau[a] > uw_tau_max[a]) {\n            tau[a] = uw_tau_max[a];\n            saturated = 1;\n"
+                    "        } else if (tau[a] < -uw_tau_max[a]) {\n            tau[a] = -uw_tau_max[a];\n"
+                    "            saturated = 1;\n        }\n    }\n"
+                    "    return saturated ? UW_SATURATED : UW_OK;")
+    actuated = ", ".join(names[i] for i in idx)
+    subs = {
+        "@TITLE@": title, "@VERSION@": underwalk.__version__, "@ROBOT@": model.name,
+        "@CONSTRAINTS@": constraints.name or "(unnamed)", "@COORDS@": ", ".join(names), "@ACTUATED@": actuated,
+        "@THETA@": theta_txt, "@LO@": repr(lo), "@HI@": repr(hi), "@MARGIN@": repr(margin),
+        "@TLO@": repr(tlo), "@THI@": repr(thi),
+        "@NQ@": str(n), "@NTAU@": str(k), "@U@": str(u), "@NB@": str(br.shape[1]), "@ORDER@": str(cf.shape[2]),
+        "@IDX@": "{" + ", ".join(map(str, idx)) + "}", "@C@": _array(np.array(c)), "@K1@": _array(np.array(k1)),
+        "@K2@": _array(np.array(k2)), "@LIMITS@": limits, "@NBR@": "{" + ", ".join(str(int(v)) for v in nbr) + "}",
+        "@BREAKS@": _array(br), "@COEFS@": _array(cf), "@PARAMS@": params, "@MODEL@": func,
+        "@SATDECL@": satdecl, "@RANGE@": rng, "@TOL@": _lit(singular_tol), "@SATURATE@": saturate,
+        "@CODES@": codes, "@K@": str(k),
+        "@RETURNS@": "UW_OK" if lim is None else "UW_OK, UW_SATURATED",
+        "@SAT@": "none" if lim is None else "|tau_i| <= " + ", ".join(f"{v:g}" for v in lim) + " N m",
+        "@CODETABLE@": "\n".join(f"| `{nm}` | {val} | {text} |" for nm, val, text in RETURN_CODES
+                                 if lim is not None or nm != "UW_SATURATED"),
+    }
+    theta_mid = 0.5 * (lo + hi) if math.isfinite(lo + hi) else 0.0
+    q_mid = np.array(constraints.posture(theta_mid), dtype=float)
+    q_mid[u] = (theta_mid - sum(c[j] * q_mid[j] for j in range(n) if j != u)) / c[u]
+    subs["@EXAMPLE@"] = " ".join(f"{v:.6g}" for v in np.r_[np.asarray(q_mid, dtype=float), np.zeros(n)])
+
+    def fill(text):
+        for key, val in subs.items():
+            text = text.replace(key, val)
+        left = re.findall(r"@[A-Z0-9]+@", text)
+        if left:
+            raise RuntimeError(f"export: unfilled template fields {left}")  # a bug in this module, not user input
+        return text
+
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(f"out_dir = {str(out)!r}: cannot create it ({exc.strerror})") from None
+    texts = {"underwalk_controller.h": fill(_HEADER), "underwalk_controller.c": fill(_SOURCE),
+             "main.c": fill(_MAIN), "Makefile": _MAKEFILE, "README.md": fill(_README)}
+    paths = []
+    for name in FILES:
+        p = out / name
+        p.write_text(texts[name])
+        paths.append(p)
+    return CExport(out, tuple(paths), n, k, names, idx, c, (float(lo), float(hi)), (float(tlo), float(thi)),
+                   singular_tol, lim)

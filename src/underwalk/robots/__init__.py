@@ -4,22 +4,25 @@
 ``acrobot()``          two-link Acrobot, Spong's parameters (chain coordinates)
 ``four_link_ideal()``  four equal uniform rods (thesis 3.1.6), thesis ch. 4 coords
 ``four_link_ctu()``    the CTU Prague testbed from its parts list (thesis 3.2)
+``compass_gait()``     the passive compass gait (Goswami et al. 1998; Drake)
 ``get(name)``          any of them by CLI name (``acrobot``, ``four-link-ideal``,
-                       ``four-link-ctu``)
+                       ``four-link-ctu``, ``compass-gait``)
 =====================  ==========================================================
 """
 
 from .acrobot import acrobot
+from .compass_gait import compass_gait
 from .four_link import Walker, four_link_ctu, four_link_ideal
 
-__all__ = ["acrobot", "four_link_ideal", "four_link_ctu", "Walker", "get", "NAMES"]
+__all__ = ["acrobot", "four_link_ideal", "four_link_ctu", "compass_gait", "Walker", "get", "NAMES"]
 
-NAMES = ("acrobot", "four-link-ideal", "four-link-ctu")
+NAMES = ("acrobot", "four-link-ideal", "four-link-ctu", "compass-gait")
 
 
 def get(name: str):
     """Robot by name (one of :data:`NAMES`)."""
-    makers = {"acrobot": acrobot, "four-link-ideal": four_link_ideal, "four-link-ctu": four_link_ctu}
+    makers = {"acrobot": acrobot, "four-link-ideal": four_link_ideal, "four-link-ctu": four_link_ctu,
+              "compass-gait": compass_gait}
     key = name.strip().lower().replace("_", "-")
     if key not in makers:
         from ..errors import ParameterError

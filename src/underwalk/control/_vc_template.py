@@ -1,0 +1,104 @@
+# ruff: noqa: F821  (names come from the header prepended at build time)
+# Controller plug-in template: virtual constraints enforced by feedback linearization
+# (thesis (4.3)-(4.9)), with a general phase variable theta = c . q.  NOT imported as is:
+# underwalk.hybrid.compiled puts it before the integrator template, behind a header that
+# imports the model's generated kernels (N, mass_bias_into, ...) and eval_packed.
+#
+# The plug-in interface every controller template provides (see underwalk.control.base):
+#   REUSES_MODEL            True if control() leaves the controller model's D, h in D, h
+#   make_work(cd)           scratch arrays for one integration (allocated once)
+#   n_outputs(cd)           number of controlled outputs k
+#   control(t, x, cd, ws, D, h, tau) -> r
+#                           fills tau (m,); returns a health number r: the run is singular where
+#                           |r| < singular_tol, diverged where r is not finite (1.0 when n/a)
+#   outputs(t, x, cd, ws, y, dy) -> den
+#                           after control() at the same state: outputs y, dy (k,) and the
+#                           decoupling term (nan when n/a)
+#
+# Controller data cd = (pc, idx, k1, k2, c, ui, br, nbr, cf):
+#   pc (P,) packed parameters of the controller's model; idx (k,) int64 constrained (= actuated)
+#   coordinates; k1, k2 (k,) gains of e'' + k2 e' + k1 e = 0; c (N,) phase weights, theta = c . q;
+#   ui (1,) int64 the unactuated coordinate u (c[u] != 0); br, nbr, cf the packed constraints.
+#
+# With theta = c.q and q_a = Phi_a(theta) enforced, the unactuated row of D ddq + h = B tau gives
+#   den    = D_uu (1 - sum_a c_a Phi_a') / c_u + sum_a D_ua Phi_a'
+#   ddth   = -(h_u + sum_a D_ua w_a - D_uu (sum_a c_a w_a) / c_u) / den,
+#   w_a    = Phi_a'' dth^2 - k1_a e_a - k2_a de_a,  ddq_a = w_a + Phi_a' ddth,
+#   ddq_u  = (ddth - sum_a c_a ddq_a) / c_u,          tau_a = (D ddq + h)_a,
+# which for c = e_u is exactly the thesis's (4.9) (and the same floating-point operations).
+
+import numpy as np
+from numba import njit
+
+REUSES_MODEL = True
+
+
+@njit(cache=True, error_model="numpy")
+def make_work(cd):
+    k = cd[1].shape[0]
+    return (np.empty(k), np.empty(k), np.empty(k), np.empty(k), np.empty(3))
+
+
+@njit(cache=True, error_model="numpy")
+def n_outputs(cd):
+    return cd[1].shape[0]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def control(t, x, cd, ws, D, h, tau):
+    pc, idx, k1, k2, c, ui, br, nbr, cf = cd
+    phi, dphi, ddphi, w, sc = ws
+    n = N
+    k = idx.shape[0]
+    q = x[:n]
+    dq = x[n:]
+    mass_bias_into(q, dq, pc, D, h)
+    u = ui[0]
+    cu = c[u]
+    th = 0.0
+    dth = 0.0
+    for i in range(n):
+        th += c[i] * q[i]
+        dth += c[i] * dq[i]
+    eval_packed(br, nbr, cf, th, phi, dphi, ddphi)
+    cphi = 0.0
+    for a in range(k):
+        cphi += c[idx[a]] * dphi[a]
+    num = h[u]
+    den = D[u, u] * (1.0 - cphi) / cu
+    cw = 0.0
+    for a in range(k):
+        j = idx[a]
+        e = q[j] - phi[a]
+        de = dq[j] - dphi[a] * dth
+        w[a] = ddphi[a] * dth * dth - k1[a] * e - k2[a] * de
+        num += D[u, j] * w[a]
+        den += D[u, j] * dphi[a]
+        cw += c[j] * w[a]
+    num -= D[u, u] * cw / cu
+    ddth = -num / den
+    cdd = 0.0
+    for a in range(k):
+        cdd += c[idx[a]] * (w[a] + dphi[a] * ddth)
+    ddqu = (ddth - cdd) / cu
+    for a in range(k):
+        j = idx[a]
+        s = D[j, u] * ddqu + h[j]
+        for b in range(k):
+            s += D[j, idx[b]] * (w[b] + dphi[b] * ddth)
+        tau[a] = s
+    sc[0] = den
+    sc[1] = th
+    sc[2] = dth
+    return den / D[u, u]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def outputs(t, x, cd, ws, y, dy):
+    idx = cd[1]
+    phi, dphi, ddphi, w, sc = ws
+    n = N
+    for a in range(idx.shape[0]):
+        y[a] = x[idx[a]] - phi[a]
+        dy[a] = x[n + idx[a]] - dphi[a] * sc[2]
+    return sc[0]

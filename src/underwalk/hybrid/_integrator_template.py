@@ -1,0 +1,490 @@
+# ruff: noqa: F821  (names come from the header prepended at build time)
+# Template of the compiled continuous phase of the hybrid simulator; NOT imported as is.
+#
+# underwalk.hybrid.compiled concatenates a controller plug-in template (underwalk/control/
+# _*_template.py: REUSES_MODEL, make_work, n_outputs, control, outputs) and this file, behind
+# a header importing one generated model module (N, mass_bias_into, forward_dynamics_into,
+# foot_position, foot_velocity, joint_positions) and eval_packed, writes the result to the
+# code cache and imports it: the whole phase (controller, plant, Dormand-Prince 5(4) with
+# dense output, guards, event location) runs compiled, with numba's on-disk cache.
+#
+# Argument conventions (float64 unless said):
+#   x (2N,)      state [q, dq] in robot coordinates
+#   pp           packed parameters of the plant
+#   act (m,)     int64, actuated coordinates (B = columns of the identity)
+#   cd           controller data (a tuple; its layout belongs to the controller plug-in)
+#   c (N,)       phase weights, theta = c . q (guards PHASE and DPHASE)
+#   ground (2,)  cos, sin of the ground slope (the ground descends by the slope in +x)
+#   gk (G, 8)    int64 guard table, columns GK_*;  gp (G, 2) guard parameters, columns GP_*
+#   lim (3,)     max |dq| [rad/s] (diverged above), singular_tol, minimal step [s]
+#
+# A guard is a zero-crossing function with a direction and an activity condition, paired with
+# an action (stop with a status, or record an event and go on); the resets (impact,
+# relabeling) are applied by the caller (underwalk.hybrid.walk) after a stopping guard.
+
+import math
+
+import numpy as np
+from numba import njit
+
+# --- guard table columns
+GK_KIND = 0        # K_*
+GK_DIR = 1         # -1: fires when the value falls through zero; +1: when it rises through zero
+GK_ACTION = 2      # A_*
+GK_JOINT = 3       # joint index for K_JOINT_HEIGHT
+GK_EVENT = 4       # event code recorded
+GK_STATUS = 5      # status code when the guard stops the phase
+GK_WINDOW = 6      # W_*
+GK_AT_START = 7    # 1: a start below zero (and the guard active) fires at t = 0; 2: ... behind the window
+GK_SIZE = 8
+GP_OFFSET = 0      # value subtracted (strike tolerance, final phase, minimal hip height)
+GP_WINDOW = 1      # strike window distance along the ground [m]
+
+K_FOOT_HEIGHT = 0  # swing-foot height above the ground line through the stance foot
+K_PHASE = 1        # c . q
+K_JOINT_HEIGHT = 2 # height of joint GK_JOINT above the ground line
+K_DPHASE = 3       # c . dq
+
+A_OFF = 0
+A_STOP = 1
+A_RECORD = 2
+
+W_ALWAYS = 0
+W_AHEAD_DOWN = 1   # swing foot at least GP_WINDOW ahead along the ground, moving toward it
+W_BEHIND = 2       # swing foot less than GP_WINDOW ahead
+
+# --- statuses
+ST_RUNNING = 0
+ST_FOOT_STRIKE = 1
+ST_PHASE_END = 2
+ST_SCUFF = 3
+ST_FALL = 4
+ST_TIME_LIMIT = 5
+ST_DIVERGED = 6
+ST_SINGULAR = 7
+ST_STEP_LIMIT = 8
+ST_NON_FINITE = 9
+ST_STEP_COLLAPSE = 10
+ST_VELOCITY = 11
+
+_C2, _C3, _C4, _C5 = 1 / 5, 3 / 10, 4 / 5, 8 / 9
+_A21 = 1 / 5
+_A31, _A32 = 3 / 40, 9 / 40
+_A41, _A42, _A43 = 44 / 45, -56 / 15, 32 / 9
+_A51, _A52, _A53, _A54 = 19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729
+_A61, _A62, _A63, _A64, _A65 = 9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656
+_B1, _B3, _B4, _B5, _B6 = 35 / 384, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84
+_E1, _E3, _E4, _E5, _E6, _E7 = -71 / 57600, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40
+# Shampine's quartic dense output, as in scipy.integrate.RK45 (rows: stages, cols: s^1..s^4)
+_P = np.array([
+    [1.0, -8048581381 / 2820520608, 8663915743 / 2820520608, -12715105075 / 11282082432],
+    [0.0, 0.0, 0.0, 0.0],
+    [0.0, 131558114200 / 32700410799, -68118460800 / 10900136933, 87487479700 / 32700410799],
+    [0.0, -1754552775 / 470086768, 14199869525 / 1410260304, -10690763975 / 1880347072],
+    [0.0, 127303824393 / 49829197408, -318862633887 / 49829197408, 701980252875 / 199316789632],
+    [0.0, -282668133 / 205662961, 2019193451 / 616988883, -1453857185 / 822651844],
+    [0.0, 40617522 / 29380423, -110615467 / 29380423, 69997945 / 29380423],
+])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _plant_from(D, h, act, tau, L, f, acc):
+    """acc = D^-1 (B tau - h) by Cholesky, for a plant whose D, h are already evaluated."""
+    n = D.shape[0]
+    for i in range(n):
+        f[i] = -h[i]
+    for a in range(act.shape[0]):
+        f[act[a]] += tau[a]
+    for j in range(n):
+        s = D[j, j]
+        for c in range(j):
+            s -= L[j, c] * L[j, c]
+        L[j, j] = math.sqrt(s)
+        for i in range(j + 1, n):
+            s = D[i, j]
+            for c in range(j):
+                s -= L[i, c] * L[j, c]
+            L[i, j] = s / L[j, j]
+    for i in range(n):
+        s = f[i]
+        for c in range(i):
+            s -= L[i, c] * acc[c]
+        acc[i] = s / L[i, i]
+    for i in range(n - 1, -1, -1):
+        s = acc[i]
+        for c in range(i + 1, n):
+            s -= L[c, i] * acc[c]
+        acc[i] = s / L[i, i]
+
+
+@njit(cache=True, error_model="numpy")
+def rhs(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, out):
+    """x' = f(t, x) of the closed loop; returns the controller's health number r.
+
+    The plant is the full model driven by the torques: D(q) ddq = B tau - h. When the
+    controller leaves its model's D, h behind and that model's parameters are the plant's
+    (``same``), they are reused for the plant.
+    """
+    n = N
+    r = control(t, x, cd, ws, D, h, tau)
+    if REUSES_MODEL and same:
+        _plant_from(D, h, act, tau, L, f, acc)
+    else:
+        forward_dynamics_into(x[:n], x[n:], tau, pp, acc)
+    for i in range(n):
+        out[i] = x[n + i]
+        out[n + i] = acc[i]
+    return r
+
+
+@njit(cache=True, error_model="numpy")
+def guard_value(gi, x, pp, c, ground, gk, gp):
+    """Value of guard gi at state x."""
+    n = N
+    kind = gk[gi, GK_KIND]
+    if kind == K_FOOT_HEIGHT:
+        foot = foot_position(x[:n], pp)
+        return foot[0] * ground[1] + foot[1] * ground[0] - gp[gi, GP_OFFSET]
+    if kind == K_PHASE:
+        s = 0.0
+        for i in range(n):
+            s += c[i] * x[i]
+        return s - gp[gi, GP_OFFSET]
+    if kind == K_JOINT_HEIGHT:
+        pj = joint_positions(x[:n], pp)
+        j = gk[gi, GK_JOINT]
+        return pj[j, 0] * ground[1] + pj[j, 1] * ground[0] - gp[gi, GP_OFFSET]
+    s = 0.0
+    for i in range(n):
+        s += c[i] * x[n + i]
+    return s - gp[gi, GP_OFFSET]
+
+
+@njit(cache=True, error_model="numpy")
+def guard_active(gi, x, pp, ground, gk, gp, with_velocity):
+    """The activity condition of guard gi at state x."""
+    w = gk[gi, GK_WINDOW]
+    if w == W_ALWAYS:
+        return True
+    n = N
+    foot = foot_position(x[:n], pp)
+    along = foot[0] * ground[0] - foot[1] * ground[1]
+    ahead = along >= gp[gi, GP_WINDOW]
+    if w == W_BEHIND:
+        return not ahead
+    if not ahead:
+        return False
+    if not with_velocity:
+        return True
+    vel = foot_velocity(x[:n], x[n:], pp)
+    return vel[0] * ground[1] + vel[1] * ground[0] < 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def _interp(x0, hstep, K, s, out):
+    m = x0.shape[0]
+    s2 = s * s
+    s3 = s2 * s
+    s4 = s3 * s
+    for i in range(m):
+        acc = 0.0
+        for r in range(7):
+            acc += K[r, i] * (_P[r, 0] * s + _P[r, 1] * s2 + _P[r, 2] * s3 + _P[r, 3] * s4)
+        out[i] = x0[i] + hstep * acc
+
+
+@njit(cache=True, error_model="numpy")
+def _locate(gi, x0, hstep, K, pp, c, ground, gk, gp, g0, xs):
+    """Root in s of guard gi on the dense output over the step (Illinois, ~1e-15 in s)."""
+    a, b = 0.0, 1.0
+    fa = g0
+    _interp(x0, hstep, K, 1.0, xs)
+    fb = guard_value(gi, xs, pp, c, ground, gk, gp)
+    side = 0
+    cc = 1.0
+    for _ in range(200):
+        if fb == fa:
+            cc = 0.5 * (a + b)
+        else:
+            cc = (a * fb - b * fa) / (fb - fa)
+        if not (a < cc < b):
+            cc = 0.5 * (a + b)
+        _interp(x0, hstep, K, cc, xs)
+        fc = guard_value(gi, xs, pp, c, ground, gk, gp)
+        if fc == 0.0 or (b - a) < 1e-15:
+            break
+        if (fc > 0) == (fb > 0):
+            b, fb = cc, fc
+            if side == -1:
+                fa *= 0.5
+            side = -1
+        else:
+            a, fa = cc, fc
+            if side == 1:
+                fb *= 0.5
+            side = 1
+        if abs(fc) < 1e-14:
+            break
+    return cc
+
+
+@njit(cache=True, error_model="numpy")
+def simulate(x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd, c, ground, gk, gp, lim,
+             max_points, max_events):
+    """Integrate one continuous phase from (t0, x0) until a stopping guard, t_max or a failure.
+
+    Returns (n_points, T, X, status, n_events, EC, ET, EX, EG, stats): EC event codes, EG the
+    guard that produced each event, stats = nfev, accepted, rejected.
+    """
+    n = N
+    m = 2 * n
+    nu = act.shape[0]
+    ng = gk.shape[0]
+    T = np.empty(max_points)
+    X = np.empty((max_points, m))
+    EC = np.zeros(max_events, dtype=np.int64)
+    EG = np.zeros(max_events, dtype=np.int64)
+    ET = np.zeros(max_events)
+    EX = np.zeros((max_events, m))
+    stats = np.zeros(3, dtype=np.int64)   # nfev, accepted, rejected
+    ws = make_work(cd)
+    D = np.empty((n, n))
+    L = np.empty((n, n))
+    h = np.empty(n)
+    f = np.empty(n)
+    acc = np.empty(n)
+    tau = np.empty(nu)
+    K = np.empty((7, m))
+    xs = np.empty(m)
+    xn = np.empty(m)
+    g_old = np.empty(ng)
+    g_new = np.empty(ng)
+    vmax = lim[0]
+    sing_tol = lim[1]
+    h_min_abs = lim[2]
+
+    t = t0
+    x = x0.copy()
+    T[0] = t
+    X[0] = x
+    npts = 1
+    nev = 0
+    status = ST_RUNNING
+    r = rhs(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[0])
+    stats[0] += 1
+    if not math.isfinite(r):
+        return npts, T, X, ST_NON_FINITE, nev, EC, ET, EX, EG, stats
+    if abs(r) < sing_tol:
+        return npts, T, X, ST_SINGULAR, nev, EC, ET, EX, EG, stats
+    for gi in range(ng):
+        g_old[gi] = guard_value(gi, x, pp, c, ground, gk, gp)
+    # a start already past a guard that checks the start (e.g. the swing foot below the ground
+    # outside the strike window: a scuff at t = 0)
+    for gi in range(ng):
+        at_start = gk[gi, GK_AT_START]
+        if at_start == 0 or gk[gi, GK_ACTION] == A_OFF or gk[gi, GK_DIR] > 0 or not g_old[gi] < 0.0:
+            continue
+        if at_start == 2:   # checked against the strike window, whatever the guard's own window
+            foot = foot_position(x[:n], pp)
+            if foot[0] * ground[0] - foot[1] * ground[1] >= gp[gi, GP_WINDOW]:
+                continue
+        elif not guard_active(gi, x, pp, ground, gk, gp, False):
+            continue
+        if nev < max_events:
+            EC[nev] = gk[gi, GK_EVENT]
+            EG[nev] = gi
+            ET[nev] = t
+            EX[nev] = x
+            nev += 1
+        if gk[gi, GK_ACTION] == A_STOP:
+            return npts, T, X, gk[gi, GK_STATUS], nev, EC, ET, EX, EG, stats
+
+    # initial step (Hairer's heuristic, as in scipy)
+    if h_init > 0:
+        hs = h_init
+    else:
+        d0 = 0.0
+        d1 = 0.0
+        for i in range(m):
+            sc = atol + abs(x[i]) * rtol
+            d0 += (x[i] / sc) ** 2
+            d1 += (K[0, i] / sc) ** 2
+        d0 = math.sqrt(d0 / m)
+        d1 = math.sqrt(d1 / m)
+        hs = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+    hs = min(hs, h_max, t_max - t0)
+    h_next = hs
+
+    while status == ST_RUNNING:
+        if npts >= max_points:
+            status = ST_STEP_LIMIT
+            break
+        if t_max - t < h_min_abs:
+            # what is left of the time limit is below the smallest step: the time limit is reached
+            status = ST_TIME_LIMIT
+            break
+        if t + hs > t_max:
+            hs = t_max - t
+        accepted = False
+        while not accepted:
+            if hs < h_min_abs:
+                status = ST_STEP_COLLAPSE
+                break
+            for i in range(m):
+                xs[i] = x[i] + hs * _A21 * K[0, i]
+            r1 = rhs(t + _C2 * hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[1])
+            for i in range(m):
+                xs[i] = x[i] + hs * (_A31 * K[0, i] + _A32 * K[1, i])
+            r2 = rhs(t + _C3 * hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[2])
+            for i in range(m):
+                xs[i] = x[i] + hs * (_A41 * K[0, i] + _A42 * K[1, i] + _A43 * K[2, i])
+            r3 = rhs(t + _C4 * hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[3])
+            for i in range(m):
+                xs[i] = x[i] + hs * (_A51 * K[0, i] + _A52 * K[1, i] + _A53 * K[2, i] + _A54 * K[3, i])
+            r4 = rhs(t + _C5 * hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[4])
+            for i in range(m):
+                xs[i] = x[i] + hs * (_A61 * K[0, i] + _A62 * K[1, i] + _A63 * K[2, i]
+                                     + _A64 * K[3, i] + _A65 * K[4, i])
+            r5 = rhs(t + hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[5])
+            for i in range(m):
+                xn[i] = x[i] + hs * (_B1 * K[0, i] + _B3 * K[2, i] + _B4 * K[3, i]
+                                     + _B5 * K[4, i] + _B6 * K[5, i])
+            r6 = rhs(t + hs, xn, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[6])
+            stats[0] += 6
+            rmin = min(abs(r1), abs(r2), abs(r3), abs(r4), abs(r5), abs(r6))
+            if not math.isfinite(r1 + r2 + r3 + r4 + r5 + r6):
+                # a controller value overflowed inside this step: end at the last good state
+                status = ST_NON_FINITE
+                break
+            if rmin < sing_tol:
+                # the controller became singular inside this step: end at the last good state
+                status = ST_SINGULAR
+                break
+            enorm = 0.0
+            finite = True
+            for i in range(m):
+                err = hs * (_E1 * K[0, i] + _E3 * K[2, i] + _E4 * K[3, i] + _E5 * K[4, i]
+                            + _E6 * K[5, i] + _E7 * K[6, i])
+                sc = atol + max(abs(x[i]), abs(xn[i])) * rtol
+                enorm += (err / sc) ** 2
+                if not math.isfinite(xn[i]) or not math.isfinite(K[6, i]):
+                    finite = False
+            enorm = math.sqrt(enorm / m) if finite else math.inf
+            if enorm <= 1.0:
+                accepted = True
+                fac = 10.0 if enorm == 0.0 else min(10.0, 0.9 * enorm ** -0.2)
+                h_next = min(hs * fac, h_max)
+            else:
+                stats[2] += 1
+                fac = 0.2 if not math.isfinite(enorm) else max(0.2, 0.9 * enorm ** -0.2)
+                hs = hs * fac
+        if status != ST_RUNNING:
+            break
+        stats[1] += 1
+
+        # events on this step: the earliest stopping root wins; recording guards log their roots
+        for gi in range(ng):
+            g_new[gi] = guard_value(gi, xn, pp, c, ground, gk, gp)
+        s_stop = 2.0
+        g_stop = -1
+        for gi in range(ng):
+            action = gk[gi, GK_ACTION]
+            if action == A_OFF:
+                continue
+            go = g_old[gi]
+            gn = g_new[gi]
+            if gk[gi, GK_DIR] < 0:
+                crossed = go > 0.0 and gn <= 0.0
+            else:
+                crossed = go < 0.0 and gn >= 0.0
+            if not crossed:
+                continue
+            s = _locate(gi, x, hs, K, pp, c, ground, gk, gp, go, xs)
+            _interp(x, hs, K, s, xs)
+            if not guard_active(gi, xs, pp, ground, gk, gp, True):
+                continue
+            if action == A_STOP:
+                if s < s_stop:
+                    s_stop, g_stop = s, gi
+            elif nev < max_events:
+                EC[nev] = gk[gi, GK_EVENT]
+                EG[nev] = gi
+                ET[nev] = t + s * hs
+                EX[nev] = xs
+                nev += 1
+        if g_stop >= 0:
+            _interp(x, hs, K, s_stop, xs)
+            t = t + s_stop * hs
+            x[:] = xs
+            T[npts] = t
+            X[npts] = x
+            npts += 1
+            if nev < max_events:
+                EC[nev] = gk[g_stop, GK_EVENT]
+                EG[nev] = g_stop
+                ET[nev] = t
+                EX[nev] = x
+                nev += 1
+            status = gk[g_stop, GK_STATUS]
+            break
+
+        t = t + hs
+        x[:] = xn
+        T[npts] = t
+        X[npts] = x
+        npts += 1
+        for i in range(m):
+            K[0, i] = K[6, i]
+        for gi in range(ng):
+            g_old[gi] = g_new[gi]
+        vbig = False
+        for i in range(n, m):
+            if not abs(x[i]) <= vmax:
+                vbig = True
+        if vbig:
+            status = ST_VELOCITY
+            break
+        if t >= t_max:
+            status = ST_TIME_LIMIT
+            break
+        hs = h_next
+    return npts, T, X, status, nev, EC, ET, EX, EG, stats
+
+
+@njit(cache=True, error_model="numpy")
+def along(T, X, npts, pp, same, act, cd):
+    """At stored states: torques (m, npts), outputs and their rates (k, npts), decoupling
+    term (npts,) and the plant's accelerations ddq (N, npts)."""
+    n = N
+    nu = act.shape[0]
+    k = n_outputs(cd)
+    ws = make_work(cd)
+    D = np.empty((n, n))
+    L = np.empty((n, n))
+    h = np.empty(n)
+    f = np.empty(n)
+    acc = np.empty(n)
+    tau = np.empty(nu)
+    y = np.empty(k)
+    dy = np.empty(k)
+    U = np.empty((nu, npts))
+    E = np.empty((k, npts))
+    dE = np.empty((k, npts))
+    A = np.empty((n, npts))
+    den = np.empty(npts)
+    for j in range(npts):
+        x = X[j]
+        control(T[j], x, cd, ws, D, h, tau)
+        den[j] = outputs(T[j], x, cd, ws, y, dy)
+        if REUSES_MODEL and same:
+            _plant_from(D, h, act, tau, L, f, acc)
+        else:
+            forward_dynamics_into(x[:n], x[n:], tau, pp, acc)
+        for a in range(nu):
+            U[a, j] = tau[a]
+        for a in range(k):
+            E[a, j] = y[a]
+            dE[a, j] = dy[a]
+        for i in range(n):
+            A[i, j] = acc[i]
+    return U, E, dE, den, A

@@ -1,0 +1,33 @@
+"""Build (and cache) the compiled continuous phase for one model structure and controller kind.
+
+The module's source is the controller's template followed by
+``_integrator_template.py``, behind an import of the model's generated kernels
+and of the constraint evaluator (:func:`underwalk.model.codegen.templated_module`),
+written to the code cache under a name hashing all of them; numba caches the
+machine code beside it. One module per (model structure, controller template).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from ..model.codegen import templated_module
+
+__all__ = ["phase_module", "INTEGRATOR_TEMPLATE"]
+
+_HERE = Path(__file__).resolve().parent
+INTEGRATOR_TEMPLATE = _HERE / "_integrator_template.py"
+_IMPORTS = "N, mass_bias_into, forward_dynamics_into, foot_position, foot_velocity, joint_positions"
+_SEEN: set = set()
+
+
+def phase_module(model, controller):
+    """The compiled phase module for ``model``'s structure and ``controller``'s template."""
+    key = (model.kernel_path.stem, str(controller.template))
+    if key not in _SEEN and sys.stderr.isatty():
+        print(f"underwalk: preparing the compiled simulator for {model.name} / {controller.name}"
+              " (first use compiles, about 10 s; later runs load it from the cache)", file=sys.stderr)
+    _SEEN.add(key)
+    return templated_module(model, (controller.template, INTEGRATOR_TEMPLATE), "underwalk_hyb", _IMPORTS,
+                            extra_sources=(_HERE.parent / "constraints" / "_compiled.py",))

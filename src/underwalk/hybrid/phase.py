@@ -1,0 +1,146 @@
+"""One continuous phase of the hybrid system: the plant under a controller until a guard stops it.
+
+:class:`PhaseSimulator` fixes the plant, the controller, the guards, the ground
+and the integrator settings once (packing arrays, loading the compiled module);
+:meth:`PhaseSimulator.run` then costs the integration and little else. The
+integrator is Dormand-Prince 5(4) with Shampine's dense output and the step-size
+control of scipy's RK45, compiled with the controller; events are located on the
+dense output (Illinois). Every run ends with a status code (``ST_*`` of the
+template), mapped to the status vocabulary by :data:`underwalk.hybrid.guards.STATUS_CODES`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..model.dynamics import _vec
+from .compiled import phase_module
+from .guards import EVENT_NAMES, STATUS_CODES, guard_table
+
+__all__ = ["PhaseSimulator", "PhaseRun", "Settings"]
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Integrator settings and bounds of a phase.
+
+    Parameters
+    ----------
+    rtol, atol : float
+        Tolerances (scipy's RK45 error norm).
+    max_step : float
+        Largest step [s] (keeps stored trajectories fine enough to plot).
+    max_points : int
+        Bound on accepted steps per phase; reaching it ends the phase as ``diverged``.
+    max_velocity : float
+        ``diverged`` when any |dq| exceeds it [rad/s].
+    singular_tol : float
+        ``singular`` when the controller's health number falls below it.
+    min_step : float
+        ``diverged`` when the step size collapses below it [s].
+    """
+
+    rtol: float = 1e-9
+    atol: float = 1e-9
+    max_step: float = 2e-3
+    max_points: int = 200_000
+    max_velocity: float = 200.0
+    singular_tol: float = 1e-6
+    min_step: float = 1e-14
+
+    def __post_init__(self) -> None:
+        for nm in ("rtol", "atol", "max_step", "max_velocity", "min_step"):
+            v = getattr(self, nm)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
+                raise ParameterError(f"{nm} = {v!r}: must be a finite number > 0")
+        if not (self.singular_tol >= 0 and math.isfinite(self.singular_tol)):
+            raise ParameterError(f"singular_tol = {self.singular_tol!r}: must be finite and >= 0")
+        if isinstance(self.max_points, bool) or not isinstance(self.max_points, (int, np.integer)) \
+                or not 2 <= self.max_points <= 50_000_000:
+            raise ParameterError(f"max_points = {self.max_points!r}: an int in 2..50,000,000")
+
+
+@dataclass
+class PhaseRun:
+    """Raw output of one phase (arrays are state-major like scipy's ``y``)."""
+
+    t: np.ndarray             # (N,) [s]
+    x: np.ndarray             # (2n, N)
+    tau: np.ndarray           # (m, N) [N m]
+    error: np.ndarray         # (k, N) controlled outputs
+    derror: np.ndarray        # (k, N) their rates
+    decoupling: np.ndarray    # (N,)
+    ddq: np.ndarray           # (n, N) the plant's accelerations
+    events: list              # (name, t, x) tuples
+    status: str
+    code: int                 # the integrator's ST_* code (which kind of "diverged", ...)
+    stats: dict
+
+
+class PhaseSimulator:
+    """A prepared continuous phase.
+
+    Parameters
+    ----------
+    plant : Model
+    controller : Controller
+        A plug-in of :mod:`underwalk.control` (its model must have the plant's structure).
+    guards : sequence of Guard
+    settings : Settings
+    slope : float
+        Ground slope [rad], the ground descending in +x.
+    phase : array (n,), optional
+        ``c`` of the phase guards (``theta = c . q``); default: the controller's, else q1.
+    """
+
+    def __init__(self, plant, controller, guards, settings: Settings | None = None, *, slope: float = 0.0,
+                 phase=None):
+        settings = settings or Settings()
+        if controller.model is not None and controller.model.kernel_path != plant.kernel_path:
+            raise ParameterError("the controller's model must have the same structure as the plant")
+        if not (math.isfinite(slope) and abs(slope) < math.pi / 2):
+            raise ParameterError(f"slope = {slope!r} rad: must be finite with |slope| < pi/2")
+        self.plant, self.controller, self.guards, self.settings = plant, controller, list(guards), settings
+        self.slope = float(slope)
+        c = phase if phase is not None else getattr(controller, "phase", None)
+        if c is None:
+            c = np.zeros(plant.n)
+            c[0] = 1.0
+        self.c = np.ascontiguousarray(c, dtype=np.float64)
+        self.ground = np.array([math.cos(self.slope), math.sin(self.slope)])
+        self.gk, self.gp = guard_table(self.guards)
+        if not self.guards:
+            self.gk[0, 2] = 0     # one inactive row: the compiled code wants a non-empty table
+        self.lim = np.array([settings.max_velocity, settings.singular_tol, settings.min_step])
+        self.act = np.array(plant.actuated_indices, dtype=np.int64)
+        self.cd = controller.data(plant)
+        self.same = bool(controller.reuses_plant(plant))
+        self.mod = phase_module(plant, controller)
+
+    def integrate(self, x0, t0: float, t_max: float):
+        """The raw compiled call."""
+        s = self.settings
+        return self.mod.simulate(x0, float(t0), float(t_max), s.rtol, s.atol, 0.0, s.max_step, self.plant.p,
+                                 self.same, self.act, self.cd, self.c, self.ground, self.gk, self.gp, self.lim,
+                                 s.max_points, 64)
+
+    def run(self, q0, dq0, t_max: float, t0: float = 0.0) -> PhaseRun:
+        """Integrate from ``(q0, dq0)`` at ``t0`` to a stopping guard or ``t_max`` [s]."""
+        n = self.plant.n
+        x0 = np.concatenate([_vec(q0, n, "q0"), _vec(dq0, n, "dq0")])
+        if not (math.isfinite(t_max) and t_max > t0):
+            raise ParameterError(f"t_max = {t_max!r} s: must be finite and > t0 = {t0!r}")
+        npts, T, X, code, nev, EC, ET, EX, EG, st = self.integrate(x0, t0, t_max)
+        T = T[:npts].copy()
+        Xs = np.ascontiguousarray(X[:npts])
+        U, E, dE, den, A = self.mod.along(T, Xs, npts, self.plant.p, self.same, self.act, self.cd)
+        code = int(code)
+        events = [(EVENT_NAMES[int(EC[i])], float(ET[i]), EX[i].copy()) for i in range(nev)]
+        stats = {"nfev": int(st[0]), "accepted": int(st[1]), "rejected": int(st[2])}
+        if code == 8:
+            stats["step_limit"] = True
+        return PhaseRun(T, Xs.T.copy(), U, E, dE, den, A, events, STATUS_CODES[code], code, stats)

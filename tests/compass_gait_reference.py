@@ -181,7 +181,8 @@ class CompassGait:
         x_next : ndarray, shape (4,)
             The next post-impact (relabeled) state.
         status : str
-            ``"ok"``, ``"fell"`` or ``"no_strike"`` (no strike within ``t_max``).
+            ``"ok"``, ``"fell"`` (hip down to the ramp), ``"trip"`` (the swing toe goes under the
+            ramp as the legs cross) or ``"no_strike"`` (no strike within ``t_max``).
         metrics : dict
             ``period`` [s], ``step_length`` (toe to toe along the ramp) [m], ``speed`` [m/s].
         """
@@ -194,6 +195,10 @@ class CompassGait:
             return sol.y[:, -1], "no_strike", {}
         t = float(sol.t_events[0][0])
         xm = sol.y_events[0][0]
+        if 2.0 * self.slope - xm[0] - xm[1] < -1e-9:
+            # the guard fired on its st = sw branch: the legs cross with the hip past the ramp
+            # normal, so the swing toe passes under the ramp (a trip, not a step)
+            return xm, "trip", {}
         length = 2.0 * self.l * abs(math.sin(0.5 * (xm[0] - xm[1])))
         return self.impact(xm), "ok", {"period": t, "step_length": length, "speed": length / t}
 

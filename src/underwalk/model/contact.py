@@ -103,9 +103,14 @@ def to_ground_frame(v, slope: float = 0.0) -> np.ndarray:
     return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1]])
 
 
-def _unpack(model: Model):
+def _check_model(model) -> Model:
     if not isinstance(model, Model):
         raise ParameterError(f"model = {model!r}: must be an underwalk Model")
+    return model
+
+
+def _unpack(model: Model):
+    _check_model(model)
     n = model.n
     p = model.p
     return n, p[:n], p[n:2 * n], p[2 * n:3 * n], p[3 * n:4 * n], float(p[4 * n])
@@ -200,8 +205,7 @@ _COEFFS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def _coefficients(model: Model) -> _Coefficients:
-    if not isinstance(model, Model):
-        raise ParameterError(f"model = {model!r}: must be an underwalk Model")
+    _check_model(model)
     co = _COEFFS.get(model)
     if co is None or co.p is not model.p:
         co = _Coefficients(model)
@@ -248,6 +252,7 @@ def com_jacobians(model: Model, q) -> np.ndarray:
         ``J[i]`` = d(COM of link i, chain order)/dq, a (2, n) matrix [m]
         (module docstring).
     """
+    _check_model(model)
     q = _vec(q, model.n, "q")
     _theta, _e, _t, _S, Jc, _Jf = _geometry(model, q)
     return Jc[:, _order(model), :].transpose(0, 2, 1).copy()
@@ -270,6 +275,7 @@ def extended_mass_matrix(model: Model, q) -> np.ndarray:
         block is the model's ``D(q)``, the bottom-right block ``M I_2`` with
         ``M`` the total mass (module docstring; Grizzle et al. 2001, eq. 5).
     """
+    _check_model(model)
     q = _vec(q, model.n, "q")
     return _extended(model, q)[0]
 
@@ -341,6 +347,7 @@ def impact(model: Model, q, dq, *, slope: float = 0.0) -> ImpactResult:
     -------
     ImpactResult
     """
+    _check_model(model)
     n = model.n
     q = _vec(q, n, "q")
     dq = _vec(dq, n, "dq")
@@ -374,6 +381,7 @@ def is_symmetric(model: Model, rtol: float = 1e-9) -> bool:
 
 
 def _asymmetry(model: Model, rtol: float) -> str | None:
+    _check_model(model)
     links = model.params.links
     n = len(links)
     for i, a in enumerate(links):
@@ -391,14 +399,15 @@ def relabel(model: Model, q, dq=None, *, rtol: float = 1e-9):
     Chain coordinates (notes section 1; Grizzle et al. 2001, the coordinate
     relabeling ``R``)::
 
-        theta'_1 = phi_n + pi          (wrapped into [-pi, pi]; -pi only for an exact tie)
+        theta'_1 = phi_n + pi          (wrapped into (-pi, pi])
         theta'_j = -theta_{n+2-j}      (j >= 2; the representative mod 2 pi nearest theta_{n+2-j},
                                         so a hip near pi stays near pi)
         dtheta'_1 = dphi_n,  dtheta'_j = -dtheta_{n+2-j}
 
     ``phi_n`` the absolute angle of the last link. Applied in the model's robot
-    coordinates (``to_chain`` / ``from_chain``); agrees exactly with
-    ``Walker.relabel``. Positions only: the velocity jump of the impact is
+    coordinates (``to_chain`` / ``from_chain``); agrees bit for bit with
+    ``Walker.relabel`` except at the tie ``phi_n = 0``, where ``Walker.relabel``
+    returns ``-pi`` and this function ``pi``. Positions only: the velocity jump of the impact is
     :func:`impact`.
 
     Parameters
@@ -422,6 +431,8 @@ def relabel(model: Model, q, dq=None, *, rtol: float = 1e-9):
     th = model.coords.to_chain(_vec(q, n, "q"))
     new = np.empty(n)
     new[0] = math.remainder(float(th.sum()) - math.pi, 2 * math.pi)   # phi_n + pi = phi_n - pi (mod 2 pi)
+    if new[0] <= -math.pi:         # remainder's tie (phi_n = 0 exactly) gives -pi: keep (-pi, pi]
+        new[0] += 2 * math.pi
     for j in range(1, n):
         v = -th[n - j]
         v += 2 * math.pi * round((th[n - j] - v) / (2 * math.pi))
@@ -442,6 +453,7 @@ def swing_foot_height(model: Model, q, slope: float = 0.0) -> float:
     ``h = y cos gamma + x sin gamma`` with ``(x, y)`` the swing foot relative to
     the stance foot (the normal ground-frame component; module docstring).
     """
+    _check_model(model)
     g = _slope(slope)
     x, y = model.foot_position(q)
     return float(y * math.cos(g) + x * math.sin(g))

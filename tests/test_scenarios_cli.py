@@ -33,7 +33,7 @@ def test_scenarios_round_trip(tmp_path, name):
 BAD = [
     ("[scenario]\nname = 'x'\ncolour = 'red'\n[constraints]\npreset = 'lagrange4'\n", r"unknown key scenario.colour"),
     ("[scenario]\nname = 'x'\n[constraints]\npreset = 'lagrange4'\n[initial]\nq = [1, 'a', 0, 0]\n",
-     r"initial.q = \[1, 'a', 0, 0\]: must be a list of finite numbers"),
+     r"initial.q\[1\] = 'a': must be a finite number, not a str"),
     ("[constraints]\npreset = 'lagrange4'\n[control]\ngain = 'high'\n", r"control.gain = 'high': must be a finite number"),
     ("[constraints]\npreset = 'lagrange4'\n[stop]\nfoot_strike = 1\n", r"stop.foot_strike = 1: must be a bool"),
     ("[constraints]\npreset = 'lagrange4'\n[bogus]\nx = 1\n", r"unknown table \[bogus\]"),
@@ -58,9 +58,8 @@ def test_bad_values_found_when_running(tmp_path):
     sc = load_scenario("thesis-lagrange4").with_changes(initial={"q": [0.0, 3.0]})
     with pytest.raises(ConfigError, match="initial.q has 2 entries"):
         sc.run()
-    sc = load_scenario("thesis-lagrange4").with_changes(stop={"scuff": "sometimes"})
-    with pytest.raises(ConfigError, match="stop.scuff = 'sometimes'"):
-        sc.run()
+    with pytest.raises(ConfigError, match="stop.scuff = 'sometimes'"):      # found when the tables change
+        load_scenario("thesis-lagrange4").with_changes(stop={"scuff": "sometimes"})
     with pytest.raises(ConfigError, match="unknown scenario 'nope'"):
         load_scenario("nope")
     assert base["constraints"]["preset"] == "lagrange4"

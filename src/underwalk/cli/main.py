@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import os
+import re
 import sys
 
 from ..errors import UnderwalkError
@@ -64,46 +66,96 @@ def _robot_parts(args) -> int:
     return 0
 
 
+def _num(value, flag: str, **kw):
+    """A CLI number checked like a file value (finite, in range); None passes through."""
+    from .. import _validate as V
+
+    return None if value is None else V.number(value, flag, **kw)
+
+
+def _gain_arg(value, flag: str):
+    from .. import limits
+
+    g = _num(value, flag, lo=0.0)
+    if g is not None:
+        limits.check("gain", g, f"{flag} = {g:g}")
+    return g
+
+
+def _control_args(args, sc):
+    """``--omega``/``--zeta``/``--gain`` checked against each other and the scenario's method."""
+    from .. import _validate as V
+    from .. import limits
+
+    omega = _num(args.omega, "--omega", lo=0.0, lo_open=True, unit="rad/s")
+    zeta = _num(args.zeta, "--zeta", lo=0.0)
+    if zeta is not None and omega is None:
+        raise UnderwalkError(f"--zeta = {zeta:g} is given without --omega: the damping belongs to pole placement"
+                             " (give --omega too)")
+    if omega is not None and args.gain is not None:
+        raise V.conflict("--omega", "--gain", "pole placement sets k1 = omega^2, k2 = 2 zeta omega; --gain sets k1 = k2")
+    if omega is not None:
+        if sc.method == "embedding":
+            raise UnderwalkError(f"--omega does not apply to {sc.source} (scenario.method = 'embedding': its"
+                                 " feedback is a time-varying LQR; see [embedding] knee_omega)")
+        limits.check("gain", omega * omega, f"--omega = {omega:g} rad/s (omega^2)")
+        z = 1.0 if zeta is None else zeta
+        limits.check("gain", 2 * z * omega, f"--omega, --zeta: k2 = 2 zeta omega = {2 * z * omega:g}")
+        sc = sc.with_changes(control={"omega": omega, "zeta": z}, replace=("control",))
+    return sc
+
+
 def _simulate(args) -> int:
     import json
     import statistics
     import time
 
-    from ..sim.io import save_run, to_jsonable
+    from .. import _validate as V
+    from .. import limits
+    from ..sim.io import prepare_out_dir, save_run, to_jsonable
     from ..sim.scenario import load_scenario
 
     sc = load_scenario(args.scenario)
-    overrides = {}
-    if args.no_strike:
-        overrides = {"foot_strike": False, "scuff": "continue"}
-    if args.omega is not None:
-        sc = sc.with_changes(control={"omega": args.omega, "zeta": args.zeta})
-    run = sc.prepare(dq1=args.dq1, gain=args.gain, t_max=args.t_max, stop_overrides=overrides)
+    dq1 = _num(args.dq1, "--dq1", unit="rad/s")
+    gain = _gain_arg(args.gain, "--gain")
+    t_max = _num(args.t_max, "--t-max", lo=0.0, lo_open=True, unit="s")
+    repeat = V.integer(args.repeat, "--repeat", lo=1)
+    limits.check("repeat", repeat, f"--repeat = {repeat}")
+    sc = _control_args(args, sc)
+    if args.no_figures and not args.out:
+        raise UnderwalkError("--no-figures applies only with --out (nothing is drawn without it)")
+    if args.no_strike and sc.method == "embedding":
+        raise UnderwalkError(f"--no-strike does not apply to {sc.source}: the embedding method always stops at the"
+                             " foot strike")
+    out = prepare_out_dir(args.out, "--out") if args.out else None     # before any work
+    overrides = {"foot_strike": False, "scuff": "continue"} if args.no_strike else {}
+    run = sc.prepare(dq1=dq1, gain=gain, t_max=t_max, stop_overrides=overrides)
     result = run()                      # compiles on the first call
     times = []
-    for _ in range(max(1, args.repeat)):
+    for _ in range(repeat):
         t0 = time.perf_counter()
         result = run()
         times.append(time.perf_counter() - t0)
     summary = result.summary()
     summary["wall_time_s"] = statistics.median(times)
-    summary["repeat"] = max(1, args.repeat)
-    if args.out:
-        paths = save_run(result, args.out, figures=not args.no_figures, animation=not args.no_figures)
+    summary["repeat"] = repeat
+    if out is not None:
+        paths = save_run(result, out, figures=not args.no_figures, animation=not args.no_figures)
         summary["files"] = [str(p) for p in paths]
     if args.json:
         print(json.dumps(to_jsonable(summary)))
     else:
         m = summary
+        clear = m["min_clearance"]
         print(f"{result.label}: {result.status}: {result.message}")
         print(f"  step length {m['step_length']:.4f} m, duration {m['t_end']:.4f} s,"
-              f" min clearance {m['min_clearance'] if m['min_clearance'] is None else round(m['min_clearance'] * 1e3, 3)} mm")
+              f" min clearance {clear if clear is None else round(clear * 1e3, 3)} mm")
         if m["misalignment"]:
             print("  end misalignment [rad]: " + ", ".join(f"{k} {v:+.4f}" for k, v in m["misalignment"].items()))
         print("  peak torque [N m]: " + ", ".join(f"{k} {v:.3f}" for k, v in m["peak_torque"].items())
               + f"; effort {m['effort']:.4g} N^2 m^2 s")
         print(f"  wall time {summary['wall_time_s'] * 1e3:.3f} ms (median of {summary['repeat']})")
-        if args.out:
+        if out is not None:
             print(f"  wrote {len(summary['files'])} files to {args.out}")
     return 0
 
@@ -113,10 +165,11 @@ def _check(args) -> int:
     from ..sim.scenario import load_scenario
 
     sc = load_scenario(args.scenario)
+    q1_end_arg = _num(args.q1_end, "--q1-end", unit="rad")
     model, cset = sc.robot(), sc.constraints()
     q1_start = sc.data.get("initial", {}).get("q", [cset.domain[0]])[0]
     target = sc.data.get("target", {}).get("end")
-    q1_end = args.q1_end if args.q1_end is not None else (target[0] if target else cset.domain[1])
+    q1_end = q1_end_arg if q1_end_arg is not None else (target[0] if target else cset.domain[1])
     dist = sc.data.get("stop", {}).get("strike_distance", 0.05)
     report = check(model, cset, q1_start, q1_end, strike_distance=dist)
     print(f"{sc.name}: constraints {cset.name!r} over q1 = {q1_start:g} -> {q1_end:g} rad")
@@ -130,56 +183,88 @@ def _compare(args) -> int:
     from ..report.compare import write_comparison
     from ..sim.io import to_jsonable
 
-    summary = write_comparison(args.out, dq1=args.dq1, gain=args.gain,
+    dq1 = _num(args.dq1, "--dq1", unit="rad/s")
+    gain = _gain_arg(args.gain, "--gain")
+    summary = write_comparison(args.out, dq1=dq1, gain=gain,
                                log=(lambda m: None) if args.json else print)
     if args.json:
         print(json.dumps(to_jsonable({"table": summary["table"], "statements": summary["statements"]})))
     return 0
 
 
-def _values(text: str, what: str) -> list[float]:
-    """``0.5,1,1.5`` or ``START:STOP:STEP`` (STOP included) -> floats; no expression is evaluated."""
+def _values(text: str, what: str, check=None) -> list[float]:
+    """``0.5,1,1.5`` or ``START:STOP:STEP`` (STOP included) -> floats; no expression is evaluated.
+
+    The number of values is bounded (``sweep_runs``, :mod:`underwalk.limits`)
+    before any list is built; ``check(value, what)`` validates each value.
+    """
+    import math
+
+    from .. import limits
+
+    usage = (f"{what} = {text!r}: give numbers separated by commas, or START:STOP:STEP with STEP > 0"
+             " and START <= STOP")
     try:
         if ":" in text:
             a, b, step = (float(v) for v in text.split(":"))
-            if step <= 0 or b < a:
+            if not all(math.isfinite(v) for v in (a, b, step)) or step <= 0 or b < a:
                 raise ValueError
-            n = int(round((b - a) / step))
-            return [round(a + i * step, 12) for i in range(n + 1)]
-        return [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise UnderwalkError(f"--{what} = {text!r}: give numbers separated by commas, or START:STOP:STEP"
-                             " with STEP > 0") from None
+            n = math.floor((b - a) / step * (1 + 1e-12)) + 1
+        else:
+            items = [v for v in text.split(",") if v.strip()]
+            n = len(items)
+    except (ValueError, OverflowError):
+        raise UnderwalkError(usage) from None
+    limits.check("sweep_runs", n, f"{what} = {text if len(text) < 40 else text[:36] + '...'!r} with {n:.4g} values")
+    try:
+        if ":" in text:
+            vals = [round(a + i * step, 12) for i in range(n)]
+        else:
+            vals = [float(v) for v in items]
+            if not vals or not all(math.isfinite(v) for v in vals):
+                raise ValueError
+    except (ValueError, OverflowError):
+        raise UnderwalkError(usage) from None
+    if check is not None:
+        for v in vals:
+            check(v, what)
+    return vals
 
 
 def _sweep(args) -> int:
-    import csv
-    from pathlib import Path
-
+    from .. import limits
     from ..report.reproduce import RunSpec, run_sweep
+    from ..report.runs import write_sweep_table
+    from ..sim.io import prepare_out_dir
     from ..sim.scenario import load_scenario
 
-    load_scenario(args.scenario)                    # fail early on a bad file
-    dq1s = _values(args.dq1, "dq1") if args.dq1 else [None]
-    gains = _values(args.gain, "gain") if args.gain else [None]
-    t_maxs = _values(args.t_max, "t-max") if args.t_max else [None]
+    sc = load_scenario(args.scenario)                    # fail early on a bad file
+    dq1s = _values(args.dq1, "--dq1", lambda v, w: _num(v, w, unit="rad/s")) if args.dq1 else [None]
+    gains = _values(args.gain, "--gain", _gain_arg) if args.gain else [None]
+    t_maxs = _values(args.t_max, "--t-max", lambda v, w: _num(v, w, lo=0.0, lo_open=True, unit="s")) \
+        if args.t_max else [None]
+    n = len(dq1s) * len(gains) * len(t_maxs)
+    limits.check("sweep_runs", n, f"the sweep of {len(dq1s)} x {len(gains)} x {len(t_maxs)} = {n} runs")
+    if sc.method == "embedding" and args.gain:
+        raise UnderwalkError(f"--gain does not apply to {sc.source} (scenario.method = 'embedding')")
+    if sc.method == "embedding" and args.no_strike:
+        raise UnderwalkError(f"--no-strike does not apply to {sc.source}: the embedding method always stops at"
+                             " the foot strike")
+    if args.t_max:
+        sc._overrides(None, None, max(t_maxs), {})       # the step bound for the longest run, before any run
+    out = prepare_out_dir(args.out, "--out")
     specs = [RunSpec(args.scenario, d, g, t, position_stop=not args.no_strike, why="sweep")
              for d in dq1s for g in gains for t in t_maxs]
-    out = Path(args.out)
     summaries = run_sweep(specs, out / "runs", resume=not args.fresh)
-    cols = ["dq1", "gain", "t_max", "status", "t_end", "step_length", "min_clearance", "misalignment_max",
-            "effort", "message"]
-    with open(out / "sweep.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(cols)
-        for spec, sm in summaries.items():
-            w.writerow([spec.dq1, spec.gain, spec.t_max] + [sm.get(c) for c in cols[3:]])
+    rows = [dict(sm, dq1=spec.dq1, gain=spec.gain, t_max=spec.t_max, scenario=spec.scenario,
+                 no_strike=not spec.position_stop, key=spec.key()) for spec, sm in summaries.items()]
+    table = write_sweep_table(out, rows)
     width = max(len(sp.label()) for sp in summaries)
     for spec, sm in summaries.items():
         mis = sm["misalignment_max"]
         print(f"{spec.label():{width}s}  {sm['status']:12s} t_end {sm['t_end']:.4f} s  step {sm['step_length']:.4f} m"
               + ("" if mis is None else f"  misalignment {mis:.4f} rad"))
-    print(f"{len(specs)} runs; table: {out / 'sweep.csv'}")
+    print(f"{len(specs)} runs; table: {table}")
     return 0
 
 
@@ -203,8 +288,29 @@ def _reproduce(args) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (``underwalk simulate: error: ...``), exit code 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+_DESCRIPTION = ("underwalk: walking robots under virtual-constraint control (a reproduction of the thesis"
+                " experiments). Exit codes: 0 done, 1 'check' found problems, 2 bad input (one message line"
+                " naming the value and where it came from), 3 an internal error. Bounds on sizes and run"
+                " times: docs/limits.md.")
+
+
+def _plain(text):
+    """Help text without reStructuredText markup (``code``, :role:`target`)."""
+    if not text:
+        return text
+    text = re.sub(r":[a-z]+:`~?([^`]+)`", r"\1", text)
+    return text.replace("``", "'")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="underwalk", description=__doc__)
+    parser = _Parser(prog="underwalk", description=_DESCRIPTION)
     sub = parser.add_subparsers(dest="command", required=True)
     robot = sub.add_parser("robot", help="inspect a robot model")
     rsub = robot.add_subparsers(dest="robot_command", required=True)
@@ -224,7 +330,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--dq1", type=float, help="initial dq1 [rad/s] (thesis scenarios: 1.5)")
     sim.add_argument("--gain", type=float, help="the thesis's gain K: k1 = k2 = K (thesis scenarios: 100)")
     sim.add_argument("--omega", type=float, help="pole placement instead: natural frequency [rad/s]")
-    sim.add_argument("--zeta", type=float, default=1.0, help="pole placement damping (default 1)")
+    sim.add_argument("--zeta", type=float, help="with --omega: pole placement damping (default 1)")
     sim.add_argument("--t-max", type=float, dest="t_max", help="time limit [s]")
     sim.add_argument("--no-strike", action="store_true",
                      help="remove the stop by position (foot strikes and scuffs are only reported)")
@@ -269,17 +375,85 @@ def build_parser() -> argparse.ArgumentParser:
     rep.set_defaults(func=_reproduce)
     for name in COMMANDS:
         importlib.import_module(f"{__package__}.{name}").register(sub)
+    _strip_markup(parser)
     return parser
 
 
+def _strip_markup(parser) -> None:
+    """Remove RST markup from every help text and description (registered modules may use docstrings)."""
+    parser.description = _plain(parser.description)
+    for action in parser._actions:
+        action.help = _plain(action.help)
+        if isinstance(action, argparse._SubParsersAction):
+            for choice in action._choices_actions:
+                choice.help = _plain(choice.help)
+            for subparser in action.choices.values():
+                _strip_markup(subparser)
+
+
+_NEGATIVE = re.compile(r"^-(\d|\.\d|inf|nan)", re.IGNORECASE)
+
+
+def _value_options(parser) -> set:
+    """Option strings that take exactly one value, over all subcommands."""
+    out = set()
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for subparser in action.choices.values():
+                out |= _value_options(subparser)
+        elif action.option_strings and action.nargs is None and isinstance(action, argparse._StoreAction):
+            out |= set(action.option_strings)
+    return out
+
+
+def _join_negative_values(argv: list, parser) -> list:
+    """``--dq1 -0.3`` -> ``--dq1=-0.3`` (argparse would read ``-0.3:0.3:0.1`` or ``-1e-3`` as an option)."""
+    opts = _value_options(parser)
+    out, i = [], 0
+    while i < len(argv):
+        tok = argv[i]
+        if tok in opts and i + 1 < len(argv) and isinstance(argv[i + 1], str) and _NEGATIVE.match(argv[i + 1]):
+            out.append(f"{tok}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(tok)
+        i += 1
+    return out
+
+
+def _one_line(exc) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
 def main(argv=None) -> int:
+    """Run the command line on ``argv`` (default: ``sys.argv[1:]``); returns the exit code.
+
+    Bad input of any kind returns 2 with one line on stderr naming the value
+    and its source; an unexpected exception returns 3 with one line
+    (``UNDERWALK_DEBUG=1`` re-raises it with its traceback).
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(_join_negative_values([str(a) for a in argv], parser))
+    except SystemExit as exc:           # --help (0) or a usage error (2, its line already printed)
+        return exc.code if isinstance(exc.code, int) else 2
     try:
         return args.func(args)
     except UnderwalkError as exc:
-        print(f"underwalk: error: {exc}", file=sys.stderr)
+        print(f"underwalk: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("underwalk: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        raise
+    except Exception as exc:            # noqa: BLE001 (last resort: one line, not a traceback)
+        if os.environ.get("UNDERWALK_DEBUG"):
+            raise
+        print(f"underwalk: internal error: {type(exc).__name__}: {_one_line(exc)} (please report it with the"
+              " command line; UNDERWALK_DEBUG=1 shows the traceback)", file=sys.stderr)
+        return 3
 
 
 def entry() -> None:

@@ -18,13 +18,17 @@ decoupling      ``|det beta| - singular_tol`` of (4.21), downward               
 ==============  ================================================================  ===============
 
 plus ``diverged`` (non-finite state or torque, ``|dq| > max_velocity``, or
-the step size collapsed) and ``time_limit`` (``t_max`` reached). Every run
-ends with one of them.
+the step size collapsed), ``time_limit`` (``t_max`` reached) and
+``step_limit`` (the bound of ``max_steps`` accepted steps or of
+``max_wall_time`` seconds of computing, :mod:`underwalk.limits`, reached first:
+e.g. ``max_step = 1e-300`` or a very stiff knee loop). Every run ends with one
+of them, in bounded time.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -95,6 +99,8 @@ def _message(status, t, info, t_max, d):
         return f"the walker fell at t = {t:.6f} s (hip below {info:g} m)"
     if status == "time_limit":
         return f"time limit t_max = {t_max:g} s reached before the step ended; try a larger t_max"
+    if status == "step_limit":
+        return f"stopped at t = {t:.6f} s before the step ended: {info}"
     if status == "singular":
         return (f"|det beta| of (4.21) fell below singular_tol = {info:g} N m/rad at t = {t:.6f} s: the output"
                 " xi4 can hardly be controlled there (the torque law (4.23) is near-singular)")
@@ -116,7 +122,8 @@ def simulate_embedding(controller: EmbeddingController, q0, dq0, *, plant=None, 
                        strike_distance: float = 0.05, strike_tolerance: float = 0.0, hip_min: float = 0.3,
                        max_velocity: float = 200.0, singular_tol: float = 0.02, rtol: float = 1e-9,
                        atol: float = 1e-9, max_step: float = 1e-3, target_end=None, label: str = "",
-                       options: dict | None = None) -> EmbeddingResult:
+                       options: dict | None = None, max_steps: int | None = None,
+                       max_wall_time: float | None = None) -> EmbeddingResult:
     """One step of the full 4-link plant under ``controller`` from ``(q0, dq0)``.
 
     Parameters
@@ -146,6 +153,13 @@ def simulate_embedding(controller: EmbeddingController, q0, dq0, *, plant=None, 
     label : str
     options : dict, optional
         Recorded in the result.
+    max_steps : int, optional
+        Bound on accepted integrator steps (default: the ``steps`` bound of
+        :mod:`underwalk.limits`, 200 000); reaching it ends the run as
+        ``step_limit``.
+    max_wall_time : float, optional
+        Bound on the run's wall-clock time [s] (default: the ``wall_time``
+        bound, 300 s); reaching it ends the run as ``step_limit``.
 
     Returns
     -------
@@ -161,6 +175,15 @@ def simulate_embedding(controller: EmbeddingController, q0, dq0, *, plant=None, 
             raise ParameterError(f"{nm} = {v!r}: must be finite and > 0")
     if not (strike_tolerance >= 0):
         raise ParameterError(f"strike_tolerance = {strike_tolerance!r} m: must be >= 0")
+    if not (strike_distance >= 0):
+        raise ParameterError(f"strike_distance = {strike_distance!r} m: must be >= 0")
+    from .. import _validate as V
+    from .. import limits
+
+    max_steps = V.integer(limits.get("steps") if max_steps is None else max_steps, "max_steps", lo=1)
+    max_wall_time = V.number(limits.get("wall_time") if max_wall_time is None else max_wall_time,
+                             "max_wall_time", lo=0.0, lo_open=True, unit="s")
+    deadline = time.monotonic() + max_wall_time
     x0 = np.concatenate([_vec(q0, 4, "q0"), _vec(dq0, 4, "dq0")])
     kern, p = plant.kernels, plant.p
     ek = controller.coords.kernels
@@ -216,7 +239,17 @@ def simulate_embedding(controller: EmbeddingController, q0, dq0, *, plant=None, 
     if g_prev["decoupling"] <= 0:
         status, info = "singular", singular_tol
     solver = DOP853(rhs, 0.0, x0, t_max, max_step=max_step, rtol=rtol, atol=atol)
+    nsteps = 0
     while status is None:
+        if nsteps >= max_steps:
+            status, info = "step_limit", (f"the bound of {max_steps} integrator steps was reached (max_steps; a"
+                                          f" smaller max_step or a stiffer loop needs more; {limits.LIMITS['steps'].env})")
+            break
+        if time.monotonic() > deadline:
+            status, info = "step_limit", (f"the bound of {max_wall_time:g} s of wall-clock time was reached after"
+                                          f" {nsteps} steps (max_wall_time; {limits.LIMITS['wall_time'].env})")
+            break
+        nsteps += 1
         msg = solver.step()
         if solver.status == "failed":
             status, info = "diverged", f"the integrator failed ({msg})"

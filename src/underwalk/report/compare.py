@@ -145,7 +145,9 @@ def write_comparison(out_dir="compare", dq1: float | None = None, gain: float = 
     import matplotlib
 
     matplotlib.use("Agg", force=False)
-    out = Path(out_dir)
+    from ..sim.io import atomic_write, prepare_out_dir
+
+    out = prepare_out_dir(out_dir)
     figs = out / "figures"
     figs.mkdir(parents=True, exist_ok=True)
     three, emb = run_comparison(dq1, gain)
@@ -153,12 +155,12 @@ def write_comparison(out_dir="compare", dq1: float | None = None, gain: float = 
     stm = add_comparison_section(doc, figs, three, emb, level=2)
     for res, name in ((three, "three_constraints"), (emb, "embedding")):
         save_trajectory(res, out / name)
-    (out / "comparison.md").write_text(doc.markdown())
-    (out / "comparison.html").write_text(doc.html())
+    atomic_write(out / "comparison.md", doc.markdown())
+    atomic_write(out / "comparison.html", doc.html())
     header, rows = _table(three, emb)
     summary = {"table": [dict(zip(header, r)) for r in rows], "statements": stm,
                "three_constraints": three.summary(), "embedding": emb.summary()}
-    (out / "comparison.json").write_text(json.dumps(to_jsonable(summary), indent=2))
+    atomic_write(out / "comparison.json", json.dumps(to_jsonable(summary), indent=2))
     log(f"{sum(s['agrees'] for s in stm)}/{len(stm)} statements of thesis 4.3 hold;"
         f" report: {out / 'comparison.html'}")
     return summary

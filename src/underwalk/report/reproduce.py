@@ -14,7 +14,6 @@ key of its specification and of the package version; an interrupted
 
 from __future__ import annotations
 
-import hashlib
 import json
 import time
 from dataclasses import asdict, dataclass
@@ -24,6 +23,7 @@ from ..sim.io import to_jsonable
 from ..sim.scenario import load_scenario
 from ._figures import save_figure as _save
 from .document import Document
+from .runs import content_hash, read_stored_run, scenario_fingerprint, source_hash
 
 __all__ = ["RunSpec", "thesis_runs", "run_sweep", "reproduce"]
 
@@ -46,12 +46,14 @@ class RunSpec:
     why: str = ""
 
     def key(self) -> str:
+        """The resume key: :func:`~underwalk.report.runs.content_hash` of the specification, the
+        scenario's values, robot data and constraints, the simulation-path sources and the version
+        (module :mod:`underwalk.report.runs`)."""
         from .. import __version__
 
         d = asdict(self)
         d.pop("why")
-        text = json.dumps(d, sort_keys=True) + __version__ + _code_version() + _scenario_text(self.scenario)
-        return hashlib.sha256(text.encode()).hexdigest()[:16]
+        return content_hash(d, __version__, source_hash(), scenario_fingerprint(self.scenario))[:20]
 
     def label(self) -> str:
         parts = [self.scenario]
@@ -70,35 +72,10 @@ class RunSpec:
     def run(self):
         sc = load_scenario(self.scenario)
         if self.omega is not None:
-            sc = sc.with_changes(control={"omega": self.omega, "zeta": self.zeta})
+            sc = sc.with_changes(control={"omega": self.omega, "zeta": self.zeta}, replace=("control",))
         overrides = {} if self.position_stop else {"foot_strike": False, "scuff": "continue"}
         return sc.run(dq1=self.dq1, gain=self.gain, t_max=self.t_max, stop_overrides=overrides,
                       label=self.label())
-
-
-def _scenario_text(scenario: str) -> str:
-    """The scenario file's content, so that editing a scenario file invalidates its stored runs."""
-    from ..sim.scenario import scenario_names, scenario_path
-
-    p = scenario_path(scenario) if scenario in scenario_names() else Path(scenario)
-    try:
-        return p.read_text()
-    except OSError:
-        return ""
-
-
-def _code_version() -> str:
-    """Hash of the sources that decide a run's outcome (so stale resumed runs are redone)."""
-    root = Path(__file__).resolve().parent.parent
-    h = hashlib.sha256()
-    for rel in ("sim/_kernel_template.py", "sim/simulate.py", "model/lagrange.py", "model/codegen.py",
-                "constraints/presets.py", "constraints/_compiled.py", "sim/result.py"):
-        p = root / rel
-        if p.exists():
-            h.update(p.read_bytes())
-    for p in sorted((root / "scenarios").glob("*.toml")):
-        h.update(p.read_bytes())
-    return h.hexdigest()[:12]
 
 
 def thesis_runs() -> list[RunSpec]:
@@ -139,24 +116,30 @@ def thesis_runs() -> list[RunSpec]:
 
 
 def run_sweep(specs, runs_dir: Path, resume: bool = True, log=print):
-    """Run every spec (or reuse its stored summary); returns {spec: summary}."""
+    """Run every spec (or reuse its stored summary); returns {spec: summary}.
+
+    A stored run is reused only if it is well formed and its key
+    (:meth:`RunSpec.key`) matches; a damaged or foreign file in ``runs_dir`` is
+    reported and recomputed. Each run is stored atomically as soon as it ends,
+    so an interrupted sweep (even ``kill -9``) resumes where it stopped.
+    """
+    from ..sim.io import atomic_write
+
     runs_dir.mkdir(parents=True, exist_ok=True)
     out = {}
     done = 0
     for spec in specs:
-        path = runs_dir / f"{spec.key()}.json"
-        if resume and path.exists():
-            try:
-                out[spec] = json.loads(path.read_text())["summary"]
+        key = spec.key()
+        path = runs_dir / f"{key}.json"
+        if resume:
+            stored = read_stored_run(path, key, log)
+            if stored is not None:
+                out[spec] = stored
                 done += 1
                 continue
-            except (ValueError, KeyError):
-                pass
         res = spec.run()
         summary = to_jsonable(res.summary())
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps({"spec": asdict(spec), "summary": summary}))
-        tmp.replace(path)
+        atomic_write(path, json.dumps({"key": key, "spec": asdict(spec), "summary": summary}))
         out[spec] = summary
     if done:
         log(f"  resumed {done} of {len(specs)} runs from {runs_dir}")
@@ -333,9 +316,10 @@ def reproduce(out_dir="report", resume: bool = True, animation: bool = True, log
     matplotlib.use("Agg", force=False)
     from .. import constraints as C
     from .. import viz
+    from ..sim.io import atomic_write, prepare_out_dir
 
     t0 = time.perf_counter()
-    out = Path(out_dir)
+    out = prepare_out_dir(out_dir)
     figs = out / "figures"
     figs.mkdir(parents=True, exist_ok=True)
     specs = thesis_runs()
@@ -444,9 +428,9 @@ def reproduce(out_dir="report", resume: bool = True, animation: bool = True, log
              "underwalk simulate thesis-embedding --json --out run-embedding\nunderwalk compare --out compare")
     total = time.perf_counter() - t0
     doc.p(f"Whole reproduction: {total:.1f} s.")
-    (out / "report.md").write_text(doc.markdown())
-    (out / "report.html").write_text(doc.html())
-    (out / "observations.json").write_text(json.dumps(to_jsonable(obs), indent=2))
+    atomic_write(out / "report.md", doc.markdown())
+    atomic_write(out / "report.html", doc.html())
+    atomic_write(out / "observations.json", json.dumps(to_jsonable(obs), indent=2))
     log(f"{n_ok}/{len(obs)} thesis observations reproduced in trend; report: {out / 'report.html'}"
         f" ({total:.1f} s)")
     return out / "report.md"

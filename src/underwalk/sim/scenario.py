@@ -26,7 +26,6 @@ No value is ever evaluated as code.
 from __future__ import annotations
 
 import copy
-import math
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -34,31 +33,123 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import _validate as V
+from .. import limits
 from ..errors import ConfigError, UnderwalkError
 
-__all__ = ["Scenario", "load_scenario", "scenario_names", "scenario_path"]
+__all__ = ["Scenario", "load_scenario", "scenario_names", "scenario_path", "check_scenario_data"]
+
+METHODS = ("three-constraints", "embedding", "passive")
+#: scipy's floor on rtol (its RK45/DOP853 raise smaller values to 100 eps): no integrator can do better.
+RTOL_MIN = 100 * np.finfo(float).eps
+#: defaults of [run] per method (Simulator, simulate_embedding)
+_RUN_DEFAULTS = {"three-constraints": {"t_max": 1.0, "max_step": 2e-3}, "embedding": {"t_max": 0.5, "max_step": 1e-3},
+                 "passive": {"t_max": 2.0, "max_step": 1e-2}}
+
+
+def _gain(what, v):
+    V.number(v, what, lo=0.0)
+    limits.check("gain", float(v), f"{what} = {float(v):g}")
+
+
+def _omega(what, v):
+    w = V.number(v, what, lo=0.0, lo_open=True, unit="rad/s")
+    limits.check("gain", w * w, f"{what} = {w:g} rad/s (omega^2)")
+
+
+def _knee_degree(what, v):
+    d = V.integer(v, what, lo=1)
+    limits.check("degree", d, f"{what} = {d}")
+
+
+def _gain_vec(what, v):
+    arr = V.vector(v, what, max_len=64)
+    for i, g in enumerate(arr):
+        _gain(f"{what}[{i}]", g)
+
+
+def _positive_vec(what, v):
+    arr = V.vector(v, what)
+    for i, g in enumerate(arr):
+        V.number(g, f"{what}[{i}]", lo=0.0, lo_open=True)
+
+
+def _num(lo=None, lo_open=False, hi=None, unit=""):
+    return lambda what, v: V.number(v, what, lo=lo, lo_open=lo_open, hi=hi, unit=unit)
+
+
+def _str(what, v):
+    if not isinstance(v, str):
+        raise ConfigError(f"{what} = {V.show(v)}: must be a string")
+
+
+def _vec(what, v):
+    V.vector(v, what, max_len=64)
+
 
 _SCHEMA = {
-    "scenario": {"name": str, "description": str, "robot": str, "coordinates": str, "method": str},
+    "scenario": {"name": _str, "description": _str, "robot": _str, "coordinates": _str,
+                 "method": lambda w, v: V.choice(v, w, METHODS)},
     "constraints": None,  # checked separately
-    "initial": {"q": "vec", "dq": "vec", "project": bool},
-    "control": {"gain": "num", "k1": "vec", "k2": "vec", "omega": "num", "zeta": "num"},
-    "stop": {"foot_strike": bool, "strike_tolerance": "num", "strike_distance": "num",
-             "scuff": str, "phase_end": "num", "hip_min": "num", "q1_reverse": bool,
-             "max_velocity": "num", "singular_tol": "num"},
-    "run": {"t_max": "num", "rtol": "num", "atol": "num", "max_step": "num"},
-    "target": {"end": "vec"},
+    "initial": {"q": _vec, "dq": _vec, "project": lambda w, v: V.flag(v, w)},
+    "control": {"gain": _gain, "k1": _gain_vec, "k2": _gain_vec, "omega": _omega, "zeta": _num(lo=0.0)},
+    "stop": {"foot_strike": lambda w, v: V.flag(v, w), "strike_tolerance": _num(lo=0.0, unit="m"),
+             "strike_distance": _num(lo=0.0, unit="m"), "scuff": lambda w, v: V.choice(v, w, ("stop", "continue", "ignore")),
+             "phase_end": _num(unit="rad"), "hip_min": _num(lo=0.0, unit="m"), "q1_reverse": lambda w, v: V.flag(v, w),
+             "max_velocity": _num(lo=0.0, lo_open=True, unit="rad/s"), "singular_tol": _num(lo=0.0)},
+    "run": {"t_max": _num(lo=0.0, lo_open=True, unit="s"), "rtol": _num(lo=RTOL_MIN, hi=1.0),
+            "atol": _num(lo=0.0, lo_open=True), "max_step": _num(lo=0.0, lo_open=True, unit="s")},
+    "target": {"end": _vec},
+    # walking (underwalk walk / gait): the ground and the number of steps
+    "ground": {"slope": _num(lo=-1.5, hi=1.5, unit="rad"), "mu": _num(lo=0.0, lo_open=True)},
+    "walk": {"steps": lambda w, v: V.integer(v, w, lo=1, hi=1_000_000), "check_stance": lambda w, v: V.flag(v, w)},
     # the Acrobot-embedding controller (method = "embedding"), see underwalk.embedding
-    "embedding": {"knee_omega": "num", "knee_zeta": "num", "w_scale": "num", "scales": "vec",
-                  "knee_degree": "num", "reference_T": "num"},
+    "embedding": {"knee_omega": _omega, "knee_zeta": _num(lo=0.0), "w_scale": _num(lo=0.0, lo_open=True),
+                  "scales": _positive_vec, "knee_degree": _knee_degree,
+                  "reference_T": _num(lo=0.0, lo_open=True, unit="s")},
 }
-METHODS = ("three-constraints", "embedding")
+#: keys of [stop] the embedding method uses
+_EMBEDDING_STOP = ("strike_tolerance", "strike_distance", "hip_min", "max_velocity", "singular_tol")
+
+
+def _points(what, v, min_len=1):
+    if not isinstance(v, list):
+        raise ConfigError(f"{what} = {V.show(v)}: must be a list of [q1, value] pairs")
+    limits.check("knots", len(v), f"{what} has {len(v)} points")
+    if len(v) < min_len:
+        raise ConfigError(f"{what} has {len(v)} points: needs at least {min_len}")
+    for i, pt in enumerate(v):
+        V.vector(pt, f"{what}[{i}]", n=2)
+
+
+def _coefs(what, v):
+    c = V.vector(v, what, max_len=10_000)
+    limits.check("degree", c.size - 1, f"{what} has {c.size} coefficients (degree {c.size - 1})")
+
+
+def _control_points(what, v):
+    c = V.vector(v, what, max_len=10_000)
+    limits.check("knots", c.size, f"{what} has {c.size} control points")
+    limits.check("degree", c.size - 1, f"{what} has {c.size} control points (degree {c.size - 1})")
+
+
+def _domain(what, v):
+    d = V.vector(v, what, n=2)
+    if not d[0] < d[1]:
+        raise ConfigError(f"{what} = {V.show(v)}: needs low < high")
+
+
+#: per kind: {key: (required, check)}
 _CONSTRAINT_KEYS = {
-    "lagrange": {"kind", "points"},
-    "polynomial": {"kind", "coefs", "order", "domain"},
-    "bezier": {"kind", "control", "q1_start", "q1_end"},
-    "spline": {"kind", "points", "bc"},
-    "constant": {"kind", "value"},
+    "lagrange": {"kind": (True, None), "points": (True, _points)},
+    "polynomial": {"kind": (True, None), "coefs": (True, _coefs),
+                   "order": (False, lambda w, v: V.choice(v, w, ("ascending", "descending"))),
+                   "domain": (False, _domain)},
+    "bezier": {"kind": (True, None), "control": (True, _control_points), "q1_start": (True, _num(unit="rad")),
+               "q1_end": (True, _num(unit="rad"))},
+    "spline": {"kind": (True, None), "points": (True, lambda w, v: _points(w, v, 2)),
+               "bc": (False, lambda w, v: V.choice(v, w, ("not-a-knot", "natural", "clamped")))},
+    "constant": {"kind": (True, None), "value": (True, _num(unit="rad"))},
 }
 
 
@@ -69,11 +160,99 @@ def scenario_names() -> list[str]:
 
 
 def scenario_path(name: str) -> Path:
+    """Path of the shipped scenario ``name``."""
     return Path(str(resources.files("underwalk") / "scenarios" / f"{name}.toml"))
 
 
-def _is_num(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+def _check_constraints(cons, src: str) -> None:
+    if not isinstance(cons, dict):
+        raise ConfigError(f"{src}: constraints must be a table")
+    tables = [k for k, v in cons.items() if isinstance(v, dict)]
+    if "preset" in cons and tables:
+        raise ConfigError(f"{src}: constraints.preset conflicts with the table [constraints.{tables[0]}]:"
+                          " give a preset or one table per coordinate, not both")
+    for key, val in cons.items():
+        path = f"constraints.{key}"
+        if key == "preset":
+            _str(f"{src}: {path}", val)
+            from ..constraints import PRESETS
+
+            if val.strip().lower().replace("_", "-") not in set(PRESETS) | {"embedding-refit"}:
+                raise ConfigError(f"{src}: {path} = {val!r}: unknown preset (choose one of"
+                                  f" {', '.join(list(PRESETS) + ['embedding-refit'])})")
+            continue
+        if key == "name":
+            _str(f"{src}: {path}", val)
+            continue
+        if not isinstance(val, dict):
+            raise ConfigError(f"{src}: unknown key {path} (a preset name or one table per coordinate)")
+        kind = val.get("kind")
+        if kind not in _CONSTRAINT_KEYS:
+            raise ConfigError(f"{src}: {path}.kind = {V.show(kind)}: choose one of {', '.join(_CONSTRAINT_KEYS)}")
+        allowed = _CONSTRAINT_KEYS[kind]
+        extra = sorted(set(val) - set(allowed))
+        if extra:
+            raise ConfigError(f"{src}: unknown key {path}.{extra[0]} for kind {kind!r}"
+                              f" (allowed: {', '.join(sorted(allowed))})")
+        for k, (required, chk) in allowed.items():
+            if k not in val:
+                if required:
+                    raise ConfigError(f"{src}: {path}.{k} is missing (kind {kind!r} needs"
+                                      f" {', '.join(a for a, (r, _) in allowed.items() if r)})")
+                continue
+            if chk is not None:
+                chk(f"{src}: {path}.{k}", val[k])
+        if kind == "bezier" and float(val["q1_start"]) == float(val["q1_end"]):
+            raise ConfigError(f"{src}: {path}.q1_start = {val['q1_start']!r} equals {path}.q1_end: the interval is empty")
+
+
+def _check_control(ctl: dict, src: str) -> None:
+    def both(a, b, why=""):
+        if a in ctl and b in ctl:
+            raise ConfigError(f"{src}: control.{a} conflicts with control.{b}: give one of them" + (f" ({why})" if why else ""))
+
+    both("omega", "gain", "omega sets k1 = omega^2, k2 = 2 zeta omega; gain sets k1 = k2 = gain")
+    for k in ("k1", "k2"):
+        both("omega", k)
+        both("gain", k)
+    if "zeta" in ctl and "omega" not in ctl:
+        raise ConfigError(f"{src}: control.zeta = {V.show(ctl['zeta'])} is given without control.omega"
+                          " (the damping belongs to pole placement: give omega too)")
+    if ("k1" in ctl) != ("k2" in ctl):
+        have, miss = ("k1", "k2") if "k1" in ctl else ("k2", "k1")
+        raise ConfigError(f"{src}: control.{have} is given without control.{miss}: give both")
+    if "k1" in ctl and len(ctl["k1"]) != len(ctl["k2"]):
+        raise ConfigError(f"{src}: control.k1 has {len(ctl['k1'])} entries, control.k2 has {len(ctl['k2'])}")
+    if "omega" in ctl:
+        k2 = 2.0 * float(ctl.get("zeta", 1.0)) * float(ctl["omega"])
+        limits.check("gain", k2, f"{src}: control.zeta, control.omega: k2 = 2 zeta omega = {k2:g}")
+
+
+def _check_steps(data: dict, src: str, method: str) -> None:
+    run = {**_RUN_DEFAULTS[method], **data.get("run", {})}
+    n = float(run["t_max"]) / float(run["max_step"])
+    bound = limits.get("steps")
+    if n > bound:
+        raise ConfigError(f"{src}: run.t_max = {run['t_max']:g} s with run.max_step = {run['max_step']:g} s needs at"
+                          f" least {n:.3g} steps, above the bound of {bound:g} integrator steps; raise max_step,"
+                          f" lower t_max, or set {limits.LIMITS['steps'].env} (docs/limits.md)")
+
+
+def check_scenario_data(data, src: str = "<memory>") -> None:
+    """Check a scenario's tables (types, finiteness, ranges, conflicts, bounds).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``src``, the key path and the value.
+    """
+    try:
+        _check(data, src)
+    except ConfigError:
+        raise
+    except UnderwalkError as exc:
+        msg = str(exc)
+        raise ConfigError(msg if msg.startswith(src) else f"{src}: {msg}") from None
 
 
 def _check(data: dict, src: str) -> None:
@@ -92,47 +271,40 @@ def _check(data: dict, src: str) -> None:
             path = f"{table}.{key}"
             if key not in fields:
                 raise ConfigError(f"{src}: unknown key {path} (allowed: {', '.join(fields)})")
-            kind = fields[key]
-            if kind == "num":
-                if not _is_num(val):
-                    raise ConfigError(f"{src}: {path} = {val!r}: must be a finite number")
-            elif kind == "vec":
-                if not isinstance(val, list) or not val or not all(_is_num(v) for v in val):
-                    raise ConfigError(f"{src}: {path} = {val!r}: must be a list of finite numbers")
-            elif not isinstance(val, kind):
-                raise ConfigError(f"{src}: {path} = {val!r}: must be a {kind.__name__}")
+            fields[key](f"{src}: {path}", val)
     method = data.get("scenario", {}).get("method", "three-constraints")
-    if method not in METHODS:
-        raise ConfigError(f"{src}: scenario.method = {method!r}: choose one of {', '.join(METHODS)}")
+    _check_steps(data, src, method)
     if method == "embedding":
         if "constraints" in data:
             raise ConfigError(f"{src}: [constraints] does not apply to method = 'embedding'"
                               " (its knee constraints are designed by underwalk.embedding)")
+        if "control" in data:
+            raise ConfigError(f"{src}: [control] does not apply to method = 'embedding'"
+                              " (its feedback is a time-varying LQR; see [embedding] knee_omega, w_scale)")
+        unknown = sorted(set(data.get("stop", {})) - set(_EMBEDDING_STOP))
+        if unknown:
+            raise ConfigError(f"{src}: stop.{unknown[0]} does not apply to method = 'embedding'"
+                              f" (it uses {', '.join(_EMBEDDING_STOP)})")
+        if "project" in data.get("initial", {}):
+            raise ConfigError(f"{src}: initial.project does not apply to method = 'embedding'")
         return
     if "embedding" in data:
         raise ConfigError(f"{src}: [embedding] applies only to scenario.method = 'embedding'")
-    cons = data.get("constraints")
-    if cons is None:
-        raise ConfigError(f"{src}: [constraints] is missing")
-    if not isinstance(cons, dict):
-        raise ConfigError(f"{src}: constraints must be a table")
-    for key, val in cons.items():
-        path = f"constraints.{key}"
-        if key == "preset":
-            if not isinstance(val, str):
-                raise ConfigError(f"{src}: {path} = {val!r}: must be a string")
-            continue
-        if key == "name":
-            continue
-        if not isinstance(val, dict):
-            raise ConfigError(f"{src}: unknown key {path} (a preset name or one table per coordinate)")
-        kind = val.get("kind")
-        if kind not in _CONSTRAINT_KEYS:
-            raise ConfigError(f"{src}: {path}.kind = {kind!r}: choose one of {', '.join(_CONSTRAINT_KEYS)}")
-        extra = sorted(set(val) - _CONSTRAINT_KEYS[kind])
-        if extra:
-            raise ConfigError(f"{src}: unknown key {path}.{extra[0]} for kind {kind!r}"
-                              f" (allowed: {', '.join(sorted(_CONSTRAINT_KEYS[kind]))})")
+    if method == "passive":
+        for tbl in ("constraints", "control"):
+            if tbl in data:
+                raise ConfigError(f"{src}: [{tbl}] does not apply to method = 'passive' (zero torque)")
+    else:
+        cons = data.get("constraints")
+        if cons is None:
+            raise ConfigError(f"{src}: [constraints] is missing")
+        _check_constraints(cons, src)
+    ini = data.get("initial")
+    if ini is None or "q" not in ini or "dq" not in ini:
+        miss = "[initial] is missing" if ini is None else f"initial.{'q' if 'q' not in ini else 'dq'} is missing"
+        raise ConfigError(f"{src}: {miss}: give the start state initial.q [rad] and initial.dq [rad/s]"
+                          " (there is no default posture)")
+    _check_control(data.get("control", {}), src)
 
 
 @dataclass
@@ -190,7 +362,7 @@ class Scenario:
         cons = self.data["constraints"]
         model = self.robot()
         try:
-            if cons.get("preset") == "embedding-refit":
+            if str(cons.get("preset", "")).strip().lower().replace("_", "-") == "embedding-refit":
                 # (4.24)-(4.26) redone: regression on underwalk's embedding step
                 from ..embedding import refit_constraints, run_embedding
 
@@ -222,46 +394,71 @@ class Scenario:
         """
         return self.prepare(dq1, gain, t_max, stop_overrides, label, **kwargs)()
 
+    def _overrides(self, dq1, gain, t_max, kwargs) -> dict:
+        """Check the call's overrides with the file's rules; returns the effective [run] table."""
+        src = self.source
+        try:
+            if dq1 is not None:
+                V.number(dq1, "dq1 (override)", unit="rad/s")
+            if gain is not None:
+                _gain("gain (override)", gain)
+            run = dict(self.data.get("run", {}))
+            if t_max is not None:
+                run["t_max"] = V.number(t_max, "t_max (override)", lo=0.0, lo_open=True, unit="s")
+            for key, val in kwargs.items():
+                if key not in _SCHEMA["run"]:
+                    raise ConfigError(f"{src}: unknown run option {key!r} (allowed: {', '.join(_SCHEMA['run'])})")
+                _SCHEMA["run"][key](f"{key} (override)", val)
+                run[key] = float(val)
+            _check_steps({"run": run}, src, self.method)
+        except ConfigError:
+            raise
+        except UnderwalkError as exc:
+            raise ConfigError(f"{src}: {exc}") from None
+        return run
+
     def prepare(self, dq1: float | None = None, gain: float | None = None, t_max: float | None = None,
                 stop_overrides: dict | None = None, label: str | None = None, **kwargs):
-        """A zero-argument callable that runs the scenario (prepared once, for repeated timing)."""
+        """A zero-argument callable that runs the scenario (prepared once, for repeated timing).
+
+        Every value is checked before anything is simulated; the callable
+        always returns a StepResult with a status.
+        """
         if self.method == "embedding":
             return self._prepare_embedding(dq1, gain, t_max, stop_overrides, label, **kwargs)
-        from .simulate import Gains, Simulator, StopRule, project_velocities
+        from .simulate import Simulator, StopRule, project_velocities
 
+        run = self._overrides(dq1, gain, t_max, kwargs)
         d = self.data
         model = self.robot()
         cset = self.constraints()
-        ini = d.get("initial", {})
-        q0 = np.array(ini.get("q", [0.0] * model.n), dtype=float)
-        dq0 = np.array(ini.get("dq", [0.0] * model.n), dtype=float)
+        ini = d["initial"]
+        q0 = np.array(ini["q"], dtype=float)
+        dq0 = np.array(ini["dq"], dtype=float)
         for key, arr in (("initial.q", q0), ("initial.dq", dq0)):
             if arr.size != model.n:
                 raise ConfigError(f"{self.source}: {key} has {arr.size} entries; {model.name} has {model.n}")
         if dq1 is not None:
             dq0[0] = float(dq1)
-        if ini.get("project", False):
-            dq0 = project_velocities(cset, q0, dq0)
         ctl = dict(d.get("control", {}))
         k = len(cset.indices)
-        if gain is not None:
-            gains = Gains.thesis(float(gain), k)
-        elif "omega" in ctl:
-            gains = Gains.poles(ctl["omega"], ctl.get("zeta", 1.0), k)
-        elif "k1" in ctl or "k2" in ctl:
-            gains = Gains(ctl.get("k1"), ctl.get("k2")).resized(k)
-        else:
-            gains = Gains.thesis(ctl.get("gain", 100.0), k)
         stop_d = dict(d.get("stop", {}))
         stop_d.update(stop_overrides or {})
         try:
+            if ini.get("project", False):
+                dq0 = project_velocities(cset, q0, dq0)
+            gains = gains_from(ctl, k, gain)
             stop = StopRule(**stop_d)
+        except ConfigError:
+            raise
         except UnderwalkError as exc:
             raise ConfigError(f"{self.source}: {exc}") from None
-        run = dict(d.get("run", {}))
-        if t_max is not None:
-            run["t_max"] = float(t_max)
-        run.update(kwargs)
+        vmax = float(np.abs(dq0).max())
+        if vmax > stop.max_velocity:
+            j = int(np.argmax(np.abs(dq0)))
+            who = "dq1 (override)" if (j == 0 and dq1 is not None) else f"initial.dq[{j}]"
+            raise ConfigError(f"{self.source}: {who} = {dq0[j]:g} rad/s is above stop.max_velocity ="
+                              f" {stop.max_velocity:g} rad/s: the run would end at once as diverged")
         target = d.get("target", {}).get("end")
         if label is None:
             if "omega" in ctl and gain is None:
@@ -276,6 +473,8 @@ class Scenario:
             raise
         except UnderwalkError as exc:
             raise ConfigError(f"{self.source}: {exc}") from None
+        if target is not None and len(target) != model.n:
+            raise ConfigError(f"{self.source}: target.end has {len(target)} entries; {model.name} has {model.n}")
 
         def go():
             return sim.run(q0, dq0, target_end=target, label=label)
@@ -291,10 +490,11 @@ class Scenario:
                               " (its feedback is a time-varying LQR; see [embedding] knee_omega, w_scale)")
         if stop_overrides:
             raise ConfigError(f"{self.source}: the embedding method always stops at the foot strike")
+        run = self._overrides(dq1, None, t_max, kwargs)
         emb = dict(d.get("embedding", {}))
-        build = {k: emb[k] for k in ("knee_omega", "knee_zeta", "w_scale") if k in emb}
+        build = {k: float(emb[k]) for k in ("knee_omega", "knee_zeta", "w_scale") if k in emb}
         if "scales" in emb:
-            build["scales"] = tuple(emb["scales"])
+            build["scales"] = tuple(float(v) for v in emb["scales"])
         if "knee_degree" in emb:
             build["knee_degree"] = int(emb["knee_degree"])
         if "reference_T" in emb:
@@ -306,30 +506,27 @@ class Scenario:
         ini = d.get("initial", {})
         q0 = np.array(ini.get("q", ctl.reference.q_start), dtype=float)
         dq0 = np.array(ini.get("dq", ctl.reference.dq_start), dtype=float)
+        for key, arr in (("initial.q", q0), ("initial.dq", dq0)):
+            if arr.size != 4:
+                raise ConfigError(f"{self.source}: {key} has {arr.size} entries; the embedding's 4-link has 4")
         if dq1 is not None:
             dq0[0] = float(dq1)
         stop = d.get("stop", {})
-        unknown = sorted(set(stop) - {"strike_tolerance", "strike_distance", "hip_min", "max_velocity",
-                                      "singular_tol"})
-        if unknown:
-            raise ConfigError(f"{self.source}: stop.{unknown[0]} does not apply to the embedding method")
-        run = dict(d.get("run", {}))
-        if t_max is not None:
-            run["t_max"] = float(t_max)
-        run.update(kwargs)
-        opts = {k: stop[k] for k in ("hip_min", "max_velocity", "singular_tol") if k in stop}
-        opts.update({k: run[k] for k in ("rtol", "atol", "max_step") if k in run})
+        opts = {k: float(stop[k]) for k in ("hip_min", "max_velocity", "singular_tol") if k in stop}
+        opts.update({k: float(run[k]) for k in ("rtol", "atol", "max_step") if k in run})
         target = d.get("target", {}).get("end")
         if target is not None:
+            if len(target) != 4:
+                raise ConfigError(f"{self.source}: target.end has {len(target)} entries; the embedding's 4-link has 4")
             opts["target_end"] = np.array(target, dtype=float)
         if label is None:
             label = f"{self.name} dq1={dq0[0]:.4g}"
 
         def go():
             try:
-                return run_embedding(q0, dq0, t_max=run.get("t_max", 0.5),
-                                     strike_distance=stop.get("strike_distance", 0.05),
-                                     strike_tolerance=stop.get("strike_tolerance", 0.0), label=label,
+                return run_embedding(q0, dq0, t_max=float(run.get("t_max", 0.5)),
+                                     strike_distance=float(stop.get("strike_distance", 0.05)),
+                                     strike_tolerance=float(stop.get("strike_tolerance", 0.0)), label=label,
                                      controller=ctl, **opts)
             except ConfigError:
                 raise
@@ -344,13 +541,35 @@ class Scenario:
 
         return tomli_w.dumps(self.data)
 
-    def with_changes(self, **tables) -> Scenario:
-        """A copy with some tables updated, e.g. ``with_changes(control={"gain": 1000})``."""
+    def with_changes(self, *, replace=(), **tables) -> Scenario:
+        """A copy with some tables updated, e.g. ``with_changes(control={"gain": 1000})``.
+
+        Tables named in ``replace`` are replaced instead of updated, e.g.
+        ``with_changes(control={"omega": 60}, replace=("control",))`` drops
+        the file's ``gain`` (which would conflict with ``omega``). The result
+        is checked like a file.
+        """
         data = copy.deepcopy(self.data)
         for table, values in tables.items():
-            data.setdefault(table, {}).update(values)
-        _check(data, self.source)
+            if table in replace:
+                data[table] = dict(values)
+            else:
+                data.setdefault(table, {}).update(values)
+        check_scenario_data(data, self.source)
         return Scenario(data, self.source)
+
+
+def gains_from(ctl: dict, k: int, gain: float | None = None):
+    """The Gains of a [control] table (a ``gain`` override wins): thesis K, poles, or k1/k2."""
+    from .simulate import Gains
+
+    if gain is not None:
+        return Gains.thesis(float(gain), k)
+    if "omega" in ctl:
+        return Gains.poles(ctl["omega"], ctl.get("zeta", 1.0), k)
+    if "k1" in ctl:
+        return Gains(ctl["k1"], ctl["k2"]).resized(k)
+    return Gains.thesis(ctl.get("gain", 100.0), k)
 
 
 def _function(spec: dict):
@@ -368,22 +587,46 @@ def _function(spec: dict):
     return C.Constant(spec["value"])
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """A shipped scenario by name (``thesis-lagrange4``) or a TOML file by path."""
-    p = Path(name_or_path)
-    if not p.suffix and not p.exists():
-        if str(name_or_path) not in scenario_names():
-            raise ConfigError(f"unknown scenario {str(name_or_path)!r}: give a file or one of"
-                              f" {', '.join(scenario_names())}")
-        p = scenario_path(str(name_or_path))
-    src = str(p)
+def _parse_toml(text: str, src: str) -> dict:
+    """``tomllib.loads`` with every failure (syntax, nesting too deep for the parser) as one ConfigError."""
     try:
-        text = p.read_text()
-    except FileNotFoundError:
-        raise ConfigError(f"{src}: no such scenario file") from None
-    try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{src}: not valid TOML: {exc}") from None
-    _check(data, src)
+    except RecursionError:
+        raise ConfigError(f"{src}: not valid TOML here: arrays or tables nested too deeply for the parser") from None
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """A shipped scenario by name (``thesis-lagrange4``) or a TOML file by path.
+
+    Raises
+    ------
+    ConfigError
+        Unknown name; a path that is not a readable UTF-8 regular file within
+        the ``file_bytes`` bound; invalid TOML; any invalid value (the message
+        names the file, the key and the value).
+    """
+    text_name = str(name_or_path)
+    if isinstance(name_or_path, str) and "/" not in text_name and not text_name.endswith(".toml") \
+            and not Path(text_name).suffix:
+        if text_name in scenario_names():
+            p = scenario_path(text_name)
+        elif not _exists(text_name):
+            raise ConfigError(f"unknown scenario {text_name!r}: give a file or one of {', '.join(scenario_names())}")
+        else:
+            p = Path(text_name)
+    else:
+        p = Path(name_or_path)
+    src = str(p)
+    data = _parse_toml(V.read_text_file(p, "scenario file"), src)
+    check_scenario_data(data, src)
     return Scenario(data, src)
+
+
+def _exists(path: str) -> bool:
+    try:
+        Path(path).lstat()
+        return True
+    except (OSError, ValueError):
+        return False

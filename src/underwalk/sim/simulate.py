@@ -16,6 +16,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from .. import _validate as V
 from ..errors import ParameterError
 from .compiled import simulator_module
 from .result import Event, StepResult
@@ -42,27 +43,26 @@ class Gains:
     k2: tuple
 
     def __post_init__(self) -> None:
-        k1 = tuple(float(v) for v in np.atleast_1d(self.k1))
-        k2 = tuple(float(v) for v in np.atleast_1d(self.k2))
+        k1 = _gain_tuple(self.k1, "gains.k1")
+        k2 = _gain_tuple(self.k2, "gains.k2")
         if len(k1) != len(k2):
             raise ParameterError(f"gains: k1 has {len(k1)} entries, k2 has {len(k2)}")
-        for name, arr in (("k1", k1), ("k2", k2)):
-            for i, v in enumerate(arr):
-                if not math.isfinite(v) or v < 0:
-                    raise ParameterError(f"gains.{name}[{i}] = {v!r}: must be finite and >= 0")
         object.__setattr__(self, "k1", k1)
         object.__setattr__(self, "k2", k2)
 
     @classmethod
     def thesis(cls, K: float, k: int = 3) -> Gains:
         """The thesis's "gain K": ``k1 = k2 = K`` for each of ``k`` constraints."""
+        K = V.number(K, "gain K", lo=0.0)
+        k = V.integer(k, "gains: k", lo=1)
         return cls((K,) * k, (K,) * k)
 
     @classmethod
     def poles(cls, omega: float, zeta: float = 1.0, k: int = 3) -> Gains:
         """Natural frequency ``omega`` [rad/s] and damping ``zeta``: ``k1 = omega^2``, ``k2 = 2 zeta omega``."""
-        if not (omega > 0 and zeta >= 0):
-            raise ParameterError(f"poles: omega = {omega!r} must be > 0 and zeta = {zeta!r} >= 0")
+        omega = V.number(omega, "poles: omega", lo=0.0, lo_open=True, unit="rad/s")
+        zeta = V.number(zeta, "poles: zeta", lo=0.0)
+        k = V.integer(k, "poles: k", lo=1)
         return cls((omega * omega,) * k, (2 * zeta * omega,) * k)
 
     def resized(self, k: int) -> Gains:
@@ -113,14 +113,22 @@ class StopRule:
     singular_tol: float = 1e-6
 
     def __post_init__(self) -> None:
-        if self.scuff not in ("stop", "continue", "ignore"):
-            raise ParameterError(f"stop.scuff = {self.scuff!r}: choose 'stop', 'continue' or 'ignore'")
-        if not (self.strike_tolerance >= 0):
-            raise ParameterError(f"stop.strike_tolerance = {self.strike_tolerance!r} m: must be >= 0")
-        if not (self.max_velocity > 0):
-            raise ParameterError(f"stop.max_velocity = {self.max_velocity!r}: must be > 0")
-        if not (self.singular_tol >= 0):
-            raise ParameterError(f"stop.singular_tol = {self.singular_tol!r}: must be >= 0")
+        w = "stop."
+        for name in ("foot_strike", "q1_reverse"):
+            object.__setattr__(self, name, V.flag(getattr(self, name), w + name))
+        V.choice(self.scuff, w + "scuff", ("stop", "continue", "ignore"))
+        checked = {
+            "strike_tolerance": V.number(self.strike_tolerance, w + "strike_tolerance", lo=0.0, unit="m"),
+            "strike_distance": V.number(self.strike_distance, w + "strike_distance", lo=0.0, unit="m"),
+            "max_velocity": V.number(self.max_velocity, w + "max_velocity", lo=0.0, lo_open=True, unit="rad/s"),
+            "singular_tol": V.number(self.singular_tol, w + "singular_tol", lo=0.0),
+        }
+        if self.phase_end is not None:
+            checked["phase_end"] = V.number(self.phase_end, w + "phase_end", unit="rad")
+        if self.hip_min is not None:
+            checked["hip_min"] = V.number(self.hip_min, w + "hip_min", lo=0.0, unit="m")
+        for name, v in checked.items():
+            object.__setattr__(self, name, v)
 
     def config(self) -> np.ndarray:
         return np.array([
@@ -135,6 +143,21 @@ class StopRule:
             float(self.max_velocity),
             float(self.singular_tol),
         ])
+
+
+def _gain_tuple(values, what: str) -> tuple:
+    """Gains as a tuple of real, finite, non-negative floats within the ``gain`` bound (limits.py)."""
+    from .. import limits
+
+    if isinstance(values, (str, bytes, dict)) or values is None:
+        raise ParameterError(f"{what} = {V.show(values)}: must be a number or a list of numbers")
+    arr = np.atleast_1d(np.asarray(values, dtype=object))
+    if arr.ndim != 1 or arr.size == 0:
+        raise ParameterError(f"{what} = {V.show(values)}: must be a flat, non-empty list of numbers")
+    out = tuple(V.number(v, f"{what}[{i}]", lo=0.0) for i, v in enumerate(arr))
+    for i, v in enumerate(out):
+        limits.check("gain", v, f"{what}[{i}] = {v:g}")
+    return out
 
 
 def _constraint_arrays(model, constraints):
@@ -188,7 +211,9 @@ def _message(status, t, stop, x, n, stats, t_max, events=(), gains=None):
         return (f"the initial state already exceeds max_velocity = {stop.max_velocity:g} rad/s"
                 f" (max |dq0| = {vmax:.4g})")
     if not finite:
-        return f"diverged at t = {t:.6f} s: the state is no longer finite"
+        bad = [("q" if i < n else "dq") + str(i % n + 1) for i in np.flatnonzero(~np.isfinite(x))]
+        return (f"diverged at t = {t:.6f} s: the state is no longer finite ({', '.join(bad[:4])}"
+                f"{', ...' if len(bad) > 4 else ''} = {x[np.flatnonzero(~np.isfinite(x))[0]]!r})")
     if vmax > stop.max_velocity:
         return (f"diverged at t = {t:.6f} s: max |dq| = {vmax:.4g} rad/s exceeds max_velocity ="
                 f" {stop.max_velocity:g} (the thesis's 'velocities go to infinity')")

@@ -6,19 +6,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Event", "StepResult", "STATUSES"]
+from ..hybrid.status import STATUSES  # the one status vocabulary (re-exported here)
 
-#: Every status a step can end with, and what it means.
-STATUSES = {
-    "foot_strike": "the swing foot reached the ground (or the strike tolerance above it) while moving down,"
-                   " at least the strike distance ahead of the stance foot",
-    "phase_end": "q1 reached its final value",
-    "scuff": "the swing foot went below the ground outside the strike window",
-    "fall": "the hip dropped below its minimum height, or q1 turned back",
-    "time_limit": "the time limit was reached",
-    "diverged": "the state became non-finite, a velocity exceeded its bound, or the step size collapsed",
-    "singular": "the controller's decoupling term d11 + d1a.Phi' vanished",
-}
+__all__ = ["Event", "StepResult", "STATUSES"]
 
 
 @dataclass(frozen=True)

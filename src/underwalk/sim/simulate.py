@@ -18,7 +18,6 @@ import numpy as np
 
 from .. import _validate as V
 from ..errors import ParameterError
-from .compiled import simulator_module
 from .result import Event, StepResult
 
 __all__ = ["Gains", "StopRule", "Simulator", "simulate_step", "project_velocities"]
@@ -199,6 +198,9 @@ def _message(status, t, stop, x, n, stats, t_max, events=(), gains=None):
     if status == "singular":
         return (f"the decoupling term d11 + d1a.Phi' vanished near q1 = {x[0]:.6f} rad at t = {t:.6f} s:"
                 " the constraints cannot be enforced there")
+    if stats.get("non_finite"):
+        return (f"diverged at t = {t:.6f} s: the controller's torques became non-finite (overflow) at"
+                f" max |dq| = {float(np.abs(x[n:]).max()):.4g} rad/s; check the gains and the initial state")
     finite = bool(np.all(np.isfinite(x)))
     vmax = float(np.abs(x[n:]).max()) if finite else math.inf
     if stats.get("step_limit"):
@@ -226,12 +228,18 @@ class Simulator:
     Preparing packs the constraints and compiles (or loads) the simulator
     once; :meth:`run` then costs the integration and little else, which is
     what sweeps and ``--repeat`` timings use. Parameters as in
-    :func:`simulate_step`.
+    :func:`simulate_step`. The step is one continuous phase of the hybrid
+    simulator (:class:`underwalk.hybrid.PhaseSimulator`) with the
+    virtual-constraint controller (:class:`underwalk.control.VirtualConstraintController`)
+    and the stop rule's guards (:func:`underwalk.hybrid.stop_guards`).
     """
 
     def __init__(self, model, constraints, gains: Gains, stop: StopRule | None = None,
                  t_max: float = 1.0, rtol: float = 1e-9, atol: float = 1e-9, max_step: float = 2e-3,
-                 controller_model=None, max_points: int = 200_000):
+                 controller_model=None, max_points: int = 200_000, phase=None, slope: float = 0.0):
+        from ..control import VirtualConstraintController
+        from ..hybrid import PhaseSimulator, Settings, stop_guards
+
         stop = stop or StopRule()
         if not (t_max > 0 and math.isfinite(t_max)):
             raise ParameterError(f"t_max = {t_max!r} s: must be finite and > 0")
@@ -247,45 +255,39 @@ class Simulator:
         self.k1 = np.array(self.gains.k1)
         self.k2 = np.array(self.gains.k2)
         self.stop = stop
-        self.cfg = stop.config()
         self.t_max, self.rtol, self.atol, self.max_step = float(t_max), float(rtol), float(atol), float(max_step)
         self.max_points = int(max_points)
-        self.same = bool(np.array_equal(model.p, ctrl.p))
-        self.sim = simulator_module(model)
+        self.controller = VirtualConstraintController(ctrl, constraints, self.gains, phase=phase)
+        self.settings = Settings(rtol=self.rtol, atol=self.atol, max_step=self.max_step, max_points=self.max_points,
+                                 max_velocity=float(stop.max_velocity), singular_tol=float(stop.singular_tol))
+        self.phase = PhaseSimulator(model, self.controller, stop_guards(model, stop), self.settings, slope=slope)
+        self.same = self.phase.same
 
     def integrate(self, x0):
-        """The raw compiled call: returns the simulator's output tuple."""
-        return self.sim.simulate(x0, self.t_max, self.rtol, self.atol, 0.0, self.max_step,
-                                 self.model.p, self.controller_model.p, self.same, self.idx,
-                                 self.k1, self.k2, self.br, self.nbr, self.cf, self.cfg,
-                                 self.max_points, 64)
+        """The raw compiled call: returns the phase integrator's output tuple."""
+        return self.phase.integrate(x0, 0.0, self.t_max)
 
     def run(self, q0, dq0, target_end=None, label: str = "") -> StepResult:
         """Simulate from ``(q0, dq0)``; always returns a StepResult with a status."""
         from ..model.dynamics import _vec
 
         model = self.model
-        x0 = np.concatenate([_vec(q0, model.n, "q0"), _vec(dq0, model.n, "dq0")])
-        npts, T, X, code, nev, EC, ET, EX, st = self.integrate(x0)
-        T = T[:npts].copy()
-        Xs = np.ascontiguousarray(X[:npts])
-        U, E, dE, den = self.sim.torques_along(Xs, npts, self.controller_model.p, self.idx,
-                                               self.k1, self.k2, self.br, self.nbr, self.cf)
-        status = _STATUS[int(code)]
-        stats = {"nfev": int(st[0]), "accepted": int(st[1]), "rejected": int(st[2])}
-        if int(code) == 8:
-            stats["step_limit"] = True
-        events = [Event(_EVENTS[int(EC[i])], float(ET[i]), EX[i].copy()) for i in range(nev)]
-        names = model.coords.names
+        run = self.phase.run(q0, dq0, self.t_max)
+        x0 = run.x[:, 0]
+        status = run.status
+        stats = dict(run.stats)
+        if run.code == 9:
+            stats["non_finite"] = True
+        events = [Event(name, t, x) for name, t, x in run.events]
         if target_end is not None:
             target_end = _vec(target_end, model.n, "target_end")
         return StepResult(
-            model=model, t=T, x=Xs.T.copy(), tau=U, error=E, derror=dE, decoupling=den,
-            events=events, status=status,
-            message=_message(status, float(T[-1]), self.stop, Xs[-1], model.n, stats, self.t_max,
+            model=model, t=run.t, x=run.x, tau=run.tau, error=run.error, derror=run.derror,
+            decoupling=run.decoupling, events=events, status=status,
+            message=_message(status, float(run.t[-1]), self.stop, run.x[:, -1], model.n, stats, self.t_max,
                              events, self.gains),
             label=label, target_end=target_end, stats=stats,
-            error_names=[f"{names[i]} - Phi{i + 1}" for i in self.idx],
+            error_names=self.controller.output_names,
             options={"gains": asdict(self.gains), "stop": asdict(self.stop), "t_max": self.t_max,
                      "rtol": self.rtol, "atol": self.atol, "constraints": self.constraints.name,
                      "x0": x0.tolist()},

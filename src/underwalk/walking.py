@@ -1,0 +1,89 @@
+"""Walking from a scenario: the composition of robot, controller, stop rule, ground and settings.
+
+:func:`walker_from_scenario` reads a :class:`~underwalk.sim.scenario.Scenario`
+(its ``[ground]`` slope and mu, ``[walk]`` steps, ``[stop]``, ``[run]``, the
+method's controller) and returns a prepared :class:`~underwalk.hybrid.walk.Walker`
+with the start state; :func:`walk_scenario` walks it. These are the library
+twins of ``underwalk walk`` and ``underwalk gait``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import ConfigError, UnderwalkError
+
+__all__ = ["walker_from_scenario", "walk_scenario", "WalkSetup"]
+
+
+class WalkSetup:
+    """A prepared walk of a scenario: ``walker`` (hybrid.Walker), ``q0``, ``dq0``, ``steps``."""
+
+    def __init__(self, walker, q0, dq0, steps, scenario):
+        self.walker, self.q0, self.dq0, self.steps, self.scenario = walker, q0, dq0, steps, scenario
+
+    def run(self, steps: int | None = None):
+        return self.walker.run(self.q0, self.dq0, self.steps if steps is None else steps)
+
+
+def walker_from_scenario(sc, *, steps: int | None = None, slope: float | None = None, mu: float | None = None,
+                         dq1: float | None = None, gain: float | None = None) -> WalkSetup:
+    """Build the walk of scenario ``sc``; arguments override the file."""
+    from . import _validate as V
+    from .control import Passive, VirtualConstraintController
+    from .hybrid import Settings
+    from .hybrid.walk import Walker
+    from .sim.scenario import gains_from
+    from .sim.simulate import StopRule, project_velocities
+
+    src = sc.source
+    d = sc.data
+    if sc.method == "embedding":
+        raise ConfigError(f"{src}: walking with method = 'embedding' is not available (its reference is one"
+                          " step of a time-varying LQR, not a gait); use a three-constraints or passive scenario")
+    try:
+        model = sc.robot()
+        ground = d.get("ground", {})
+        wk = d.get("walk", {})
+        run = {"t_max": 2.0, "max_step": 1e-2, "rtol": 1e-9, "atol": 1e-9}
+        run.update(d.get("run", {}))
+        slope = float(ground.get("slope", 0.0)) if slope is None else V.number(slope, "slope (override)", unit="rad")
+        mu = float(ground.get("mu", math.inf)) if mu is None else V.number(mu, "mu (override)", lo=0.0, lo_open=True)
+        steps = int(wk.get("steps", 10)) if steps is None else V.integer(steps, "--steps", lo=1, hi=1_000_000)
+        stop = StopRule(**d.get("stop", {}))
+        ini = d["initial"]
+        q0 = np.array(ini["q"], dtype=float)
+        dq0 = np.array(ini["dq"], dtype=float)
+        for key, arr in (("initial.q", q0), ("initial.dq", dq0)):
+            if arr.size != model.n:
+                raise ConfigError(f"{src}: {key} has {arr.size} entries; {model.name} has {model.n}")
+        if dq1 is not None:
+            dq0[0] = V.number(dq1, "dq1 (override)", unit="rad/s")
+        if sc.method == "passive":
+            if gain is not None:
+                raise ConfigError(f"{src}: a gain does not apply to method = 'passive' (zero torque)")
+            controller = Passive(model)
+        else:
+            cset = sc.constraints()
+            gains = gains_from(dict(d.get("control", {})), len(cset.indices), gain)
+            controller = VirtualConstraintController(model, cset, gains)
+            if ini.get("project", False):
+                dq0 = project_velocities(cset, q0, dq0)
+        settings = Settings(rtol=float(run["rtol"]), atol=float(run["atol"]), max_step=float(run["max_step"]),
+                            max_velocity=float(stop.max_velocity), singular_tol=float(stop.singular_tol))
+        walker = Walker(model, controller, stop, settings, slope=slope, mu=mu, t_max=float(run["t_max"]),
+                        check_stance=bool(wk.get("check_stance", True)))
+    except ConfigError:
+        raise
+    except UnderwalkError as exc:
+        raise ConfigError(f"{src}: {exc}") from None
+    return WalkSetup(walker, q0, dq0, steps, sc)
+
+
+def walk_scenario(sc, **overrides):
+    """Walk scenario ``sc`` (see :func:`walker_from_scenario` for the overrides); a WalkResult."""
+    steps = overrides.pop("steps", None)
+    setup = walker_from_scenario(sc, steps=steps, **overrides)
+    return setup.run()

@@ -40,7 +40,7 @@ import numpy as np
 from ..errors import ParameterError, ShapeError
 
 __all__ = ["StepMap", "Section", "Chart", "MapJacobian", "FixedPoint", "fixed_point", "jacobian",
-           "call_step", "foot_height_section"]
+           "call_step", "foot_height_section", "walker_step_map"]
 
 _EPS = np.finfo(float).eps
 
@@ -154,6 +154,27 @@ def foot_height_section(model, slope: float = 0.0) -> Section:
 
     n = model.n
     return Section(lambda x: swing_foot_height(model, x[:n], slope), name=f"swing-foot height = 0 (slope {slope:g} rad)")
+
+
+def walker_step_map(walker) -> StepMap:
+    """The step map of a prepared hybrid walk (:class:`underwalk.hybrid.walk.Walker`).
+
+    ``step(x)`` walks one step from ``x = [q, dq]`` (robot coordinates) and
+    returns the post-impact, relabeled state with status ``"ok"``, or the
+    step's own status (``fall``, ``lift_off``, ``impact_slip``, ...). Metrics:
+    ``period`` (the step's duration) [s], ``step_length`` [m], ``speed`` [m/s],
+    ``impact_loss`` [J].
+    """
+    n = walker.plant.n
+
+    def step(x):
+        res = walker.run(x[:n], x[n:], 1)
+        s = res.steps[0]
+        if res.status != "completed" or s.post_impact_q is None:
+            return np.asarray(x, dtype=float), str(res.status)
+        return (np.concatenate([s.post_impact_q, s.post_impact_dq]), "ok",
+                {"period": s.duration, "step_length": s.step_length, "speed": s.speed, "impact_loss": s.impact_loss})
+    return step
 
 
 @dataclass(frozen=True)

@@ -83,7 +83,7 @@ def test_energies_match_point_mass_formulas(cg):
 
 
 def test_forward_dynamics_matches_goswami_equations(cg):
-    """Goswami 1998 eq. (1): M(q) ddq + N(q, dq) dq + g(q) = Q, q = (theta_ns, theta_s)::
+    """The paper's equation of motion: M(q) ddq + N(q, dq) dq + g(q) = Q, q = (theta_ns, theta_s)::
 
         N = [[0, m l b sin(s - ns) ds], [-m l b sin(s - ns) dns, 0]]
         g = [m b g sin ns, -(mH l + m a + m l) g sin s]
@@ -109,7 +109,7 @@ def test_forward_dynamics_matches_goswami_equations(cg):
 
 
 def _goswami_impact(qg_minus, dqg_minus):
-    """Goswami 1998 eqs. (3)-(4): Q+(alpha) dq+ = Q-(alpha) dq-, q = (ns, s), legs swapped after.
+    """The paper's impact map: Q+(alpha) dq+ = Q-(alpha) dq-, q = (ns, s), legs swapped after.
 
     Q- (angular momentum before, about the impact point / of the trailing leg about the hip):
         [[-m a b, -m a b + (mH l^2 + 2 m a l) cos 2 alpha], [0, -m a b]]

@@ -37,11 +37,13 @@ world vector ``(v_x, v_y)`` are obtained by rotating it by ``+gamma``
 
 References
 ----------
-Y. Hurmuzlu, G. D. Moskowitz / D. B. Marghitu, "Rigid body collisions of planar
-kinematic chains with multiple contact points", IJRR 13(1), 1994.
+Y. Hurmuzlu, D. B. Marghitu, "Rigid body collisions of planar kinematic chains
+with multiple contact points", The International Journal of Robotics Research
+13(1), 1994.
 J. W. Grizzle, G. Abba, F. Plestan, "Asymptotically stable walking for biped
-robots: analysis via systems with impulse effects", IEEE TAC 46(1), 2001,
-section III (the impact model and the relabeling).
+robots: analysis via systems with impulse effects", IEEE Transactions on
+Automatic Control 46(1), 2001 (the impact model in extended coordinates and the
+coordinate relabeling).
 """
 
 from __future__ import annotations
@@ -72,8 +74,12 @@ __all__ = [
 
 # ----------------------------------------------------------------------------- helpers
 
+_SYM_RTOL = 1e-9     # relative tolerance of the symmetry test (parameters read from files to ~10 digits)
+
 
 def _slope(slope) -> float:
+    if type(slope) is float and -1.5 < slope < 1.5:    # the common case, checked cheaply (NaN fails the test)
+        return slope
     g = finite_float(slope, "slope")
     if not (-0.5 * math.pi < g < 0.5 * math.pi):
         raise ParameterError(f"slope = {g!r} rad: must lie in (-pi/2, pi/2)")
@@ -173,6 +179,7 @@ class _Coefficients:
     def __init__(self, model: Model):
         n, L, m, c, I, _g = _unpack(model)
         self.p = model.p
+        self.params = model.params
         order = np.asarray(model.coords.order, dtype=np.intp)
         self.n = n
         self.inverse = np.asarray(model.coords.inverse, dtype=np.intp)
@@ -192,12 +199,16 @@ class _Coefficients:
         Z = np.zeros((n, n))
         # rows (cross_x, cross_y, foot_x, foot_y) = G @ (cos phi, sin phi); t_k = (cos phi_k, -sin phi_k)
         self.G = np.block([[Wm, Z], [Z, -Wm], [F, Z], [Z, -F]])
+        # M a_G = sum_k omega_k d^2 e_k/dt^2: omega_k = m_k c_k + l_k sum_{i>k} m_i
+        self.omega = m * c + L * (m.sum() - np.cumsum(m))
+        self.weight = float(m.sum() * _g)
+        self.asymmetry = _asymmetry(model, _SYM_RTOL)
         K0 = np.zeros((n + 4, n + 4))
         K0[n:n + 2, n:n + 2] = m.sum() * np.eye(2)
         K0[n:n + 2, n + 2:] = np.eye(2)
         K0[n + 2:, n:n + 2] = np.eye(2)
         self.K0 = K0
-        for arr in (self.Q, self.R, self.G, self.K0):
+        for arr in (self.Q, self.R, self.G, self.K0, self.omega):
             arr.flags.writeable = False
 
 
@@ -207,7 +218,7 @@ _COEFFS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 def _coefficients(model: Model) -> _Coefficients:
     _check_model(model)
     co = _COEFFS.get(model)
-    if co is None or co.p is not model.p:
+    if co is None or co.p is not model.p or co.params is not model.params:
         co = _Coefficients(model)
         _COEFFS[model] = co
     return co
@@ -273,7 +284,7 @@ def extended_mass_matrix(model: Model, q) -> np.ndarray:
     ndarray, shape (n+2, n+2)
         Symmetric positive definite [kg m^2, kg m, kg]; the top-left ``n x n``
         block is the model's ``D(q)``, the bottom-right block ``M I_2`` with
-        ``M`` the total mass (module docstring; Grizzle et al. 2001, eq. 5).
+        ``M`` the total mass (module docstring; Grizzle et al. 2001).
     """
     _check_model(model)
     q = _vec(q, model.n, "q")
@@ -301,8 +312,9 @@ class ImpactResult:
         The same in the ground frame ``(tangential, normal)`` [m/s]; the old
         stance foot leaves the ground iff the normal component is > 0.
     energy_loss : float
-        Kinetic energy before minus after [J], ``1/2 d^T D_e d >= 0`` with
-        ``d = dq_e- - dq_e+``.
+        Kinetic energy before minus after [J]: ``1/2 d^T D_e d >= 0`` with
+        ``d = dq_e- - dq_e+``, evaluated as ``-1/2 F . v_foot-`` (the impulse
+        times the pre-impact swing-foot velocity; equal by the impact equations).
     slope : float
         The slope used for the ground-frame components [rad].
     """
@@ -321,7 +333,7 @@ def impact(model: Model, q, dq, *, slope: float = 0.0) -> ImpactResult:
     r"""Rigid plastic impact of the swing foot (the chain's free end) with the ground.
 
     Solves the impact equations of Hurmuzlu & Marghitu (1994) in the form of
-    Grizzle, Abba & Plestan (2001, section III.B) in one linear solve::
+    Grizzle, Abba & Plestan (2001) in one linear solve::
 
         [ D_e(q)  -E(q)^T ] [ dq_e+ ]   [ D_e(q) dq_e- ]
         [ E(q)     0      ] [ F     ] = [ 0            ],   dq_e- = (dq-, 0, 0),
@@ -355,13 +367,13 @@ def impact(model: Model, q, dq, *, slope: float = 0.0) -> ImpactResult:
     # symmetric form: [[D_e, E^T], [E, 0]] (dq_e+, -F) = (D_e dq_e-, 0)
     K = _kkt(model, q)
     rhs = K[:, :n] @ dq
+    ux, uy = float(rhs[n + 2]), float(rhs[n + 3])      # swing-foot velocity before impact, E dq_e-
     rhs[n + 2:] = 0.0
     x = np.linalg.solve(K, rhs)
     dqe = x[:n + 2]
     fx, fy = -float(x[n + 2]), -float(x[n + 3])
-    d = -dqe                       # dq_e- - dq_e+, dq_e- = (dq, 0, 0)
-    d[:n] += dq
-    loss = 0.5 * float(d @ K[:n + 2, :n + 2] @ d)
+    # K- - K+ = 1/2 d^T D_e d with d = dq_e- - dq_e+, D_e d = -E^T F, E dq_e+ = 0:  = -1/2 F . (E dq_e-)
+    loss = -0.5 * (fx * ux + fy * uy)
     c, s = math.cos(g), math.sin(g)
     vx, vy = float(dqe[n]), float(dqe[n + 1])
     return ImpactResult(dq=dqe[:n].copy(), dq_e=dqe, impulse=np.array([c * fx - s * fy, s * fx + c * fy]),
@@ -393,7 +405,8 @@ def _asymmetry(model: Model, rtol: float) -> str | None:
     return None
 
 
-def relabel(model: Model, q, dq=None, *, rtol: float = 1e-9):
+def relabel(model: Model, q, dq=None, *,
+            rtol: float = _SYM_RTOL) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     r"""Swap stance and swing leg of a symmetric chain (walk it from its other end).
 
     Chain coordinates (notes section 1; Grizzle et al. 2001, the coordinate
@@ -424,7 +437,7 @@ def relabel(model: Model, q, dq=None, *, rtol: float = 1e-9):
     q_new : ndarray, shape (n,)
         or ``(q_new, dq_new)`` when ``dq`` is given.
     """
-    why = _asymmetry(model, rtol)
+    why = _coefficients(model).asymmetry if rtol == _SYM_RTOL else _asymmetry(model, rtol)
     if why is not None:
         raise ParameterError(f"{model.name}: relabel needs a symmetric walker (link i = link n+1-i reversed): {why}")
     n = model.n
@@ -473,6 +486,9 @@ def ground_reaction(model: Model, q, dq, tau=None, *, slope: float = 0.0) -> np.
 
         a_ci = sum_{k<i} l_k (t_k ddphi_k - e_k dphi_k^2) + c_i (t_i ddphi_i - e_i dphi_i^2)
 
+    summed over the links as ``M a_G = sum_k omega_k (t_k ddphi_k - e_k dphi_k^2)``,
+    ``omega_k = m_k c_k + l_k sum_{i>k} m_i``.
+
     Parameters
     ----------
     model : Model
@@ -488,21 +504,23 @@ def ground_reaction(model: Model, q, dq, tau=None, *, slope: float = 0.0) -> np.
     ndarray, shape (2,)
         ``(tangential, normal)`` ground frame [N].
     """
-    n, L, m, c, _I, grav = _unpack(model)
+    co = _coefficients(model)
+    n = co.n
     q = _vec(q, n, "q")
     dq = _vec(dq, n, "dq")
+    g = _slope(slope)
     ddq = model.forward_dynamics(q, dq, _tau(model, tau))
-    phi = np.cumsum(model.coords.to_chain(q))
-    dphi = np.cumsum(model.coords.to_chain(dq))
-    ddphi = np.cumsum(model.coords.to_chain(ddq))
-    e = np.stack((np.sin(phi), np.cos(phi)), axis=1)
-    t = np.stack((np.cos(phi), -np.sin(phi)), axis=1)
-    acc = t * ddphi[:, None] - e * (dphi ** 2)[:, None]          # (n, 2): d^2 e_k / dt^2
-    joint_acc = np.zeros((n, 2))
-    np.cumsum((L[:, None] * acc)[:-1], axis=0, out=joint_acc[1:])  # acceleration of joint i (proximal end of link i)
-    a_com = joint_acc + c[:, None] * acc
-    F = m @ a_com + np.array([0.0, m.sum() * grav])
-    return to_ground_frame(F, slope)
+    inv = co.inverse
+    phi = np.cumsum(q[inv])
+    dphi = np.cumsum(dq[inv])
+    ddphi = np.cumsum(ddq[inv])
+    s, c = np.sin(phi), np.cos(phi)
+    # M a_G = sum_i m_i a_ci = sum_k omega_k d^2 e_k / dt^2, d^2 e_k/dt^2 = t_k ddphi_k - e_k dphi_k^2
+    w2 = dphi * dphi
+    fx = float(co.omega @ (c * ddphi - s * w2))
+    fy = float(co.omega @ (-s * ddphi - c * w2)) + co.weight
+    cg, sg = math.cos(g), math.sin(g)
+    return np.array([cg * fx - sg * fy, sg * fx + cg * fy])
 
 
 def _hessians(model: Model, q: np.ndarray) -> np.ndarray:
@@ -523,7 +541,7 @@ def _hessians(model: Model, q: np.ndarray) -> np.ndarray:
 
 
 def ground_reaction_multiplier(model: Model, q, dq, tau=None, *, slope: float = 0.0,
-                               return_ddq: bool = False):
+                               return_ddq: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     r"""Stance-foot contact force as the Lagrange multiplier of the extended model.
 
     The extended model (``q_e = (q, p)``, module docstring) with the stance foot

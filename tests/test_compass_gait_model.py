@@ -61,6 +61,8 @@ def test_parameters_from_file(cg):
     assert robots.get("compass-gait").name == "compass-gait"
     assert robots.get("compass_gait").n == 2
     assert "compass-gait" in robots.NAMES
+    text = cg.describe()
+    assert "mH = 10 kg" in text and "a = 0.5 m" in text and "compass_gait.toml" in text
 
 
 def test_energies_match_point_mass_formulas(cg):

@@ -153,6 +153,15 @@ class CompassGait(Walker):
         """Hip joint (between the two legs), (2,) [m]."""
         return self.joint_positions(q)[1]
 
+    def describe(self) -> str:
+        """The chain table plus the point-mass parameters it was built from."""
+        cp = self.compass
+        return (super().describe()
+                + f"\npoint-mass model (Goswami et al. 1998): mH = {cp.mass_hip:g} kg at the hip, m = {cp.mass_leg:g} kg"
+                  f" per leg at a = {cp.a:g} m from the foot (b = {cp.b:g} m from the hip), l = {cp.length_leg:g} m;"
+                  f" half of mH on each link's hip end\nslope of the sources: {cp.slope:g} rad (scenario data);"
+                  f" parameters from {cp.source}")
+
 
 def compass_gait(params_file: str | Path | None = None, *, mass_hip: float | None = None,
                  mass_leg: float | None = None, length_leg: float | None = None,

@@ -197,7 +197,8 @@ def _acrobot_toml(tmp_path_factory):
 def _acrobot_thesis_hip_toml(tmp_path_factory):
     p = tmp_path_factory.mktemp("scenario") / "acrobot-2link-hip.toml"
     p.write_text('[scenario]\nname = "acrobot-2link-hip"\nrobot = "acrobot"\ncoordinates = "chain"\n'
-                 '[constraints]\npreset = "acrobot-2link"\n[control]\ngain = 150.0\n')
+                 '[constraints]\npreset = "acrobot-2link"\n[initial]\nq = [-0.2, 3.5]\ndq = [1.0, -2.0]\n'
+                 '[control]\ngain = 150.0\n')
     return str(p)
 
 
@@ -519,3 +520,27 @@ def test_bad_input_is_named(tmp_path):
     with pytest.raises(ParameterError, match="must be an underwalk Model"):
         export_c("robot", cs, g, tmp_path)
     assert not any(tmp_path.iterdir())       # nothing written on bad input
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def test_cli_export(tmp_path, capsys):
+    from underwalk.cli.main import main
+
+    out = tmp_path / "c"
+    assert main(["export", "thesis-lagrange4", "--lang", "c", "--out", str(out), "--max-torque", "5",
+                 "--phase", "1,0,0,0", "--json"]) == 0
+    import json
+
+    info = json.loads(capsys.readouterr().out)
+    assert info["n_q"] == 4 and info["actuated"] == ["q2", "q3", "q4"] and info["max_torque"] == [5.0] * 3
+    assert sorted(p.name for p in out.iterdir()) == sorted(["underwalk_controller.h", "underwalk_controller.c",
+                                                            "main.c", "Makefile", "README.md"])
+    assert "static const double uw_tau_max[UW_K] = {5.0, 5.0, 5.0};" in (out / "underwalk_controller.c").read_text()
+    assert main(["export", "thesis-embedding", "--out", str(tmp_path / "e")]) == 2
+    assert "embedding controller has none" in capsys.readouterr().err
+    assert main(["export", "thesis-acrobot", "--out", str(tmp_path / "p"), "--phase", "1,0.5"]) == 2
+    assert "phase must have 4 entries" in capsys.readouterr().err
+    assert main(["export", "thesis-acrobot", "--out", str(tmp_path / "t"), "--max-torque", "1,x"]) == 2
+    assert "--max-torque = '1,x': entry 2" in capsys.readouterr().err

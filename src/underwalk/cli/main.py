@@ -22,6 +22,7 @@ __all__ = ["main", "entry", "build_parser", "COMMANDS"]
 #: Modules under ``underwalk.cli`` that register further commands (one per line, in help order).
 COMMANDS: list[str] = [
     "walk",
+    "export",
 ]
 
 

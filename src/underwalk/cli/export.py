@@ -1,0 +1,99 @@
+"""``underwalk export SCENARIO --lang c --out DIR``: a scenario's controller as plain C99.
+
+The command line twin of :func:`underwalk.export.export_c`: the scenario gives
+the robot, the constraints and the gains (the ``[control]`` table, as
+``underwalk simulate`` reads it); the options give the phase variable, the
+torque limits and the phase margin. See ``docs/export.md``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+from ..errors import ConfigError
+
+__all__ = ["register"]
+
+
+def _numbers(text: str, what: str) -> list[float]:
+    out = []
+    for i, part in enumerate(str(text).split(",")):
+        try:
+            v = float(part)
+        except ValueError:
+            raise ConfigError(f"{what} = {text!r}: entry {i + 1} ({part.strip()!r}) is not a number") from None
+        if not math.isfinite(v):
+            raise ConfigError(f"{what} = {text!r}: entry {i + 1} must be finite")
+        out.append(v)
+    return out
+
+
+def _run(args) -> int:
+    from ..export import export_c
+    from ..sim.io import prepare_out_dir
+    from ..sim.scenario import gains_from, load_scenario
+
+    sc = load_scenario(args.scenario)
+    if sc.method != "three-constraints":
+        raise ConfigError(f"{sc.source}: scenario.method = {sc.method!r}: only the virtual-constraint controller"
+                          " (thesis 4.3-4.9) has a C export; the Acrobot-embedding controller has none (docs/export.md)")
+    model, cs = sc.robot(), sc.constraints()
+    gains = gains_from(sc.data.get("control", {}), cs.k, args.gain)
+    phase = None if args.phase is None else _numbers(args.phase, "--phase")
+    lim = None
+    if args.max_torque is not None:
+        lim = _numbers(args.max_torque, "--max-torque")
+        if len(lim) == 1:
+            lim = lim * cs.k
+    tol = args.singular_tol
+    if tol is None:
+        tol = float(sc.data.get("stop", {}).get("singular_tol", 1e-6))
+    out = prepare_out_dir(args.out, "--out")
+    exp = export_c(model, cs, gains, out, phase=phase, max_torque=lim, margin=args.margin, singular_tol=tol,
+                   title=sc.name)
+    if args.json:
+        info = {"out_dir": str(exp.out_dir), "files": [str(p) for p in exp.files], "n_q": exp.n_q,
+                "n_tau": exp.n_tau, "coordinates": list(exp.coordinates),
+                "actuated": [exp.coordinates[i] for i in exp.actuated], "phase": list(exp.phase),
+                "domain": list(exp.domain), "theta_range": list(exp.theta_range), "singular_tol": exp.singular_tol,
+                "max_torque": None if exp.max_torque is None else list(exp.max_torque),
+                "gains": {"k1": list(gains.k1), "k2": list(gains.k2)}}
+        print(json.dumps(info))
+        return 0
+    names = exp.coordinates
+    theta = " + ".join((nm if c == 1.0 else f"{c:g}*{nm}") for c, nm in zip(exp.phase, names) if c != 0.0)
+    print(f"{sc.name}: {model.name}, constraints {cs.name}, k1 = {list(gains.k1)}, k2 = {list(gains.k2)}")
+    print(f"  uw_control(q[{exp.n_q}], dq[{exp.n_q}], tau[{exp.n_tau}]): q = ({', '.join(names)}),"
+          f" tau for {', '.join(names[i] for i in exp.actuated)}")
+    print(f"  phase theta = {theta}, accepted in [{exp.theta_range[0]:.6g}, {exp.theta_range[1]:.6g}] rad"
+          f" (domain [{exp.domain[0]:.6g}, {exp.domain[1]:.6g}] + margin {args.margin:g})")
+    print("  saturation: " + ("none" if exp.max_torque is None
+                              else ", ".join(f"{v:g}" for v in exp.max_torque) + " N m"))
+    for p in exp.files:
+        print(f"  wrote {p}")
+    print(f"  build: cd {exp.out_dir} && make   (or: cc -std=c99 -O2 -o uw_main main.c underwalk_controller.c -lm)")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("export", help="write a scenario's controller as plain C99 (uw_control, main.c, Makefile)",
+                       description="Write the virtual-constraint controller of a scenario (thesis 4.3-4.9: the"
+                       " model's D and C dq + G, the constraints with their derivatives, the feedback law,"
+                       " optional saturation) as a C99 library: underwalk_controller.h/.c with"
+                       " int uw_control(const double *q, const double *dq, double *tau), an example main.c that"
+                       " reads states from stdin and prints torques, a Makefile and a README.")
+    p.add_argument("scenario", help="scenario name (e.g. thesis-lagrange4) or TOML file")
+    p.add_argument("--lang", choices=["c"], default="c", help="target language (only c)")
+    p.add_argument("--out", required=True, help="directory to write (created)")
+    p.add_argument("--gain", type=float, default=None, help="thesis gain K (k1 = k2 = K) instead of the scenario's")
+    p.add_argument("--phase", default=None,
+                   help="phase variable weights c1,...,cn (theta = c.q; default: the unactuated coordinate)")
+    p.add_argument("--max-torque", default=None,
+                   help="torque limit [N m]: one value for every actuated joint or one per joint, comma-separated")
+    p.add_argument("--margin", type=float, default=0.05,
+                   help="[rad] accept the phase this far outside the constraints' domain (default 0.05)")
+    p.add_argument("--singular-tol", type=float, default=None,
+                   help="singular when |den| < tol * D_uu (default: the scenario's stop.singular_tol, else 1e-6)")
+    p.add_argument("--json", action="store_true", help="print what was written as one JSON line")
+    p.set_defaults(func=_run)

@@ -7,8 +7,6 @@ import os
 import subprocess
 import sys
 
-import pytest
-
 from underwalk.cli.main import main
 
 PROBE = """
@@ -25,7 +23,8 @@ def test_second_process_loads_from_cache_without_sympy(tmp_path):
     env = dict(os.environ, UNDERWALK_CACHE_DIR=str(tmp_path))
     runs = [json.loads(subprocess.run([sys.executable, "-c", PROBE], env=env, check=True,
                                       capture_output=True, text=True).stdout) for _ in range(2)]
-    assert runs[0]["generated"] and runs[0]["sympy"]
+    # the kernels are printed from the chain structure: not even a cold start needs SymPy
+    assert runs[0]["generated"] and not runs[0]["sympy"]
     assert not runs[1]["generated"] and not runs[1]["sympy"]
     assert runs[0]["a"] == runs[1]["a"]
     assert len(list(tmp_path.glob("underwalk_gen_*.py"))) == 1
@@ -55,8 +54,8 @@ def test_robot_parts(capsys):
 def test_cli_errors(capsys):
     assert main(["robot", "show", "bogus"]) == 2
     assert "unknown robot 'bogus'" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        main(["robot", "frobnicate"])
+    assert main(["robot", "frobnicate"]) == 2
+    assert "invalid choice: 'frobnicate'" in capsys.readouterr().err
 
 
 def test_cache_command(tmp_path, monkeypatch, capsys):

@@ -1,20 +1,33 @@
-"""Code generation: symbolic model -> numba-compiled numeric kernels.
+"""Code generation: chain structure -> numba-compiled numeric kernels.
 
-The symbolic expressions of :mod:`underwalk.model.lagrange` are common-
-subexpression-eliminated with SymPy and printed as a plain Python module whose
-functions are decorated with ``numba.njit(cache=True)``. Physical parameters
-are a run-time argument (the packed vector of
+The kernels are straight-line code of the closed-form Lagrangian dynamics of
+a planar serial chain derived in :mod:`underwalk.model.lagrange` (absolute
+link angles ``phi_j``, inertia coefficients ``M_jk``, first moments ``g_k``;
+``D = T^T D_phi T``, ``C = T^T C_phi T``, ``G = T^T G_phi``), printed
+directly by this module as a plain Python module whose functions are
+decorated with ``numba.njit(cache=True)``. SymPy is not needed: generating
+the 12-link module takes about 0.3 s, and every statement is a short sum (no
+expression grows with the chain, so Python's compiler never recurses deeply).
+Physical parameters are a run-time argument (the packed vector of
 :meth:`underwalk.model.params.ChainParams.vector`), so changing a mass never
-re-derives anything.
+regenerates anything.
+
+Cost per call is O(n^2) for D, C and h (n sine/cosine pairs, then pairwise
+products and suffix sums) and O(n^3) for the unrolled Cholesky solve of the
+forward dynamics, which is done in the absolute angles (``D_phi ddphi =
+T^-T B u - h_phi``, then ``ddtheta = T^-1 ddphi``), so D never needs its
+suffix sums there.
 
 The module is written to a cache directory, keyed by the chain's *structure*
-(number of links, coordinate order, actuated joints) and by the source of the
-derivation and of this generator. A second process finds it there and imports
-it without importing SymPy; numba's own cache (``cache=True``) then skips the
-LLVM compilation as well.
+(number of links, coordinate order, actuated joints) and by the source of
+this generator; it is published atomically (unique temporary file, compile
+and import check, then ``os.replace``), so a module that fails to compile is
+never cached. numba's own cache (``cache=True``) then skips the LLVM
+compilation in later processes.
 
 Cache directory: ``$UNDERWALK_CACHE_DIR``, else ``$XDG_CACHE_HOME/underwalk``,
-else ``~/.cache/underwalk``.
+else ``~/.cache/underwalk``. Bound on the chain size: :func:`max_links`
+(``$UNDERWALK_MAX_LINKS``, default 12, :mod:`underwalk.limits`).
 
 Generated kernels (all arrays float64, ``p`` the packed parameter vector):
 
@@ -48,10 +61,12 @@ import sys
 import tempfile
 from pathlib import Path
 
-__all__ = ["cache_dir", "structure_key", "load_kernels", "generate_source", "cache_entries", "clear_cache",
-           "templated_module"]
+from ..errors import UnderwalkError
 
-CODEGEN_VERSION = "5"
+__all__ = ["cache_dir", "structure_key", "load_kernels", "generate_source", "cache_entries", "clear_cache",
+           "templated_module", "max_links", "check_links", "CodegenError"]
+
+CODEGEN_VERSION = "6"
 _HERE = Path(__file__).resolve().parent
 
 
@@ -69,266 +84,367 @@ def structure_key(order: tuple[int, ...], actuated: tuple[bool, ...]) -> str:
     """Hash of everything the generated code depends on."""
     h = hashlib.sha256()
     h.update(f"v{CODEGEN_VERSION}|order={order}|act={actuated}".encode())
-    for name in ("lagrange.py", "codegen.py"):
-        h.update((_HERE / name).read_bytes())
+    h.update((_HERE / "codegen.py").read_bytes())   # the generator; lagrange.py is not used by it
     return h.hexdigest()[:16]
 
 
-# --------------------------------------------------------------------------- printing
+# --------------------------------------------------------------------------- limits
 
 
-def _printer():
-    from sympy.printing.pycode import PythonCodePrinter
+def max_links() -> int:
+    """Largest chain that is derived or generated: the bound ``links`` of :mod:`underwalk.limits`.
 
-    class _Printer(PythonCodePrinter):
-        def _print_Pow(self, expr, rational=False):
-            base, ex = expr.as_base_exp()
-            if ex.is_Integer and 2 <= int(ex) <= 4:
-                b = self.parenthesize(base, 100)
-                return "*".join([b] * int(ex))
-            return super()._print_Pow(expr, rational=rational)
-
-    return _Printer({"fully_qualified_modules": True, "standard": "python3"})
-
-
-def _trig_rewrite(exprs, sm):
-    """Express every sin/cos of a sum of consecutive chain angles through the
-    sines and cosines of the absolute link angles phi_i.
-
-    The derivation leaves terms like cos(q2 + q3 + q4); each is
-    ``cos(phi_b - phi_a)`` for absolute angles phi. Rewriting with the
-    angle-addition formulas leaves n sine/cosine pairs to evaluate instead of
-    one per distinct argument (about 20 for the 4-link), which halves the cost
-    of the kernels. Returns the new expressions and the header lines that
-    compute ``_ph_i``, ``_S_i``, ``_C_i``.
+    ``$UNDERWALK_MAX_LINKS`` (default 12). The generated forward dynamics
+    grows as n^3 statements (the unrolled Cholesky solve) and numba's compile
+    time with it: about 1 s per kernel at 4 links, 2-5 s at 10-12 links
+    (docs/benchmarks.md); the symbolic derivation grows as n^4.
     """
-    import sympy as sp
+    from .. import limits
 
-    n = sm.n
-    chain_of = {sm.q[sm.coords.inverse[j]]: j for j in range(n)}
-    S = [sp.Symbol(f"_S_{i}") for i in range(n)]
-    Cc = [sp.Symbol(f"_C_{i}") for i in range(n)]
-    used = set()
-
-    def split(arg):
-        terms = sp.Add.make_args(arg)
-        idx = []
-        for t in terms:
-            if t not in chain_of:
-                return None
-            idx.append(chain_of[t])
-        idx.sort()
-        if idx != list(range(idx[0], idx[-1] + 1)):
-            return None
-        return idx[0] - 1, idx[-1]       # arg = phi_b - phi_a (phi_-1 = 0)
-
-    def sc(i):
-        used.add(i)
-        return S[i], Cc[i]
-
-    def rewrite(e):
-        reps = {}
-        for f in e.atoms(sp.sin, sp.cos):
-            ab = split(f.args[0])
-            if ab is None:
-                continue
-            a, b = ab
-            Sb, Cb = sc(b)
-            if a < 0:
-                reps[f] = Sb if isinstance(f, sp.sin) else Cb
-            else:
-                Sa, Ca = sc(a)
-                reps[f] = (Sb * Ca - Cb * Sa) if isinstance(f, sp.sin) else (Cb * Ca + Sb * Sa)
-        return e.xreplace(reps) if reps else e
-
-    new = [rewrite(e) for e in exprs]
-    header = []
-    inv = sm.coords.inverse
-    for i in sorted(used):
-        header.append(f"_ph_{i} = " + " + ".join(f"q[{inv[j]}]" for j in range(i + 1)))
-        header.append(f"_S_{i} = math.sin(_ph_{i})")
-        header.append(f"_C_{i} = math.cos(_ph_{i})")
-    return new, header
+    return int(limits.get("links"))
 
 
-def _body(exprs, header, emit_outputs, printer, sm=None):
-    """CSE ``exprs`` and return code lines: temporaries, then outputs."""
-    import sympy as sp
+def check_links(n: int, what: str = "model") -> None:
+    """Raise :class:`ParameterError` if an ``n``-link chain exceeds :func:`max_links`.
 
-    lines = list(header)
-    if sm is not None:
-        exprs, trig = _trig_rewrite(exprs, sm)
-        lines += trig
-    # optimizations=None: "basic" spends most of the code generation in factor_terms
-    # (about 1 s of the 4-link's cold start) for kernels no smaller (341 vs 357 operations)
-    reps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_x"), optimizations=None)
-    for sym, val in reps:
-        lines.append(f"{sym} = {printer.doprint(val)}")
-    lines.extend(emit_outputs([printer.doprint(e) for e in reduced]))
-    return lines
+    The message names the bound and the environment variable that raises it.
+    """
+    from .. import limits
+
+    limits.check("links", n, f"a {n}-link chain ({what}; generated code and its compile time grow as n^3)")
 
 
-def _unpack(sm, with_dq):
-    n = sm.n
-    lines = [f"{s} = q[{i}]" for i, s in enumerate(sm.q)]
-    if with_dq:
-        lines += [f"{s} = dq[{i}]" for i, s in enumerate(sm.dq)]
-    lines += [f"{s} = p[{i}]" for i, s in enumerate(sm.params)]
-    del n
-    return lines
+# --------------------------------------------------------------------------- generation
 
 
-def _function(name, args, lines, ret=None):
+class _Gen:
+    """Straight-line code of the closed-form chain dynamics (lagrange.py docstring).
+
+    Names in the generated code (chain index j, k = 0..n-1):
+    ``l_j, m_j, c_j, J_j, g`` parameters; ``R_j`` suffix masses; ``gk_j``
+    first moments; ``M_j`` = M_jj; ``ph_j, S_j, C_j`` absolute angles and
+    their sine and cosine; ``w_j`` absolute rates; ``cd_j_k, sd_j_k``
+    cos/sin(phi_j - phi_k) (j < k); ``Dp_j_k`` = D_phi; ``hp_j`` = h_phi;
+    ``Dt_r_s``, ``ht_r`` in relative (chain) coordinates.
+    """
+
+    def __init__(self, order, actuated):
+        self.n = n = len(order)
+        self.order = tuple(order)
+        inv = [0] * n
+        for k, j in enumerate(order):
+            inv[j] = k
+        self.inv = inv
+        # actuated robot coordinates in robot order -> column of u
+        self.act = [k for k in range(n) if actuated[order[k]]]
+
+    # ---- pieces
+    def params(self):
+        n = self.n
+        ls = []
+        for j in range(n):
+            ls += [f"l_{j} = p[{j}]", f"m_{j} = p[{n + j}]", f"c_{j} = p[{2 * n + j}]", f"J_{j} = p[{3 * n + j}]"]
+        ls.append(f"g = p[{4 * n}]")
+        ls.append(f"R_{n - 1} = m_{n - 1}")
+        for k in reversed(range(n - 1)):
+            ls.append(f"R_{k} = R_{k + 1} + m_{k}")
+        for k in range(n):
+            ls.append(f"gk_{k} = m_{k}*c_{k}" + (f" + l_{k}*R_{k + 1}" if k < n - 1 else ""))
+        return ls
+
+    def diag(self):
+        n = self.n
+        return [f"M_{j} = m_{j}*c_{j}*c_{j} + J_{j}" + (f" + l_{j}*l_{j}*R_{j + 1}" if j < n - 1 else "")
+                for j in range(n)]
+
+    def angles(self):
+        inv = self.inv
+        ls = [f"ph_0 = q[{inv[0]}]"]
+        ls += [f"ph_{j} = ph_{j - 1} + q[{inv[j]}]" for j in range(1, self.n)]
+        for j in range(self.n):
+            ls += [f"S_{j} = math.sin(ph_{j})", f"C_{j} = math.cos(ph_{j})"]
+        return ls
+
+    def rates(self):
+        inv = self.inv
+        ls = [f"w_0 = dq[{inv[0]}]"]
+        ls += [f"w_{j} = w_{j - 1} + dq[{inv[j]}]" for j in range(1, self.n)]
+        return ls
+
+    def pairs_cos(self):
+        n = self.n
+        return [f"cd_{j}_{k} = C_{j}*C_{k} + S_{j}*S_{k}" for j in range(n) for k in range(j + 1, n)]
+
+    def pairs_sin(self):
+        n = self.n
+        return [f"sd_{j}_{k} = S_{j}*C_{k} - C_{j}*S_{k}" for j in range(n) for k in range(j + 1, n)]
+
+    def dphi_offdiag(self):
+        n = self.n
+        return [f"Dp_{j}_{k} = l_{j}*gk_{k}*cd_{j}_{k}" for j in range(n) for k in range(j + 1, n)]
+
+    @staticmethod
+    def dp(j, k):
+        if j == k:
+            return f"M_{j}"
+        return f"Dp_{min(j, k)}_{max(j, k)}"
+
+    def hphi(self):
+        """h_phi_j = sum_{k != j} M_jk sin(phi_j - phi_k) w_k^2 - g g_j S_j (C_phi dphi + G_phi)."""
+        n = self.n
+        ls = [f"ww_{k} = w_{k}*w_{k}" for k in range(n)]
+        ls += [f"a_{k} = gk_{k}*ww_{k}" for k in range(1, n)]
+        ls += [f"b_{k} = l_{k}*ww_{k}" for k in range(n - 1)]
+        for j in range(n):
+            terms = []
+            up = " + ".join(f"a_{k}*sd_{j}_{k}" for k in range(j + 1, n))
+            if up:
+                terms.append(f"l_{j}*({up})")
+            lo = " + ".join(f"b_{k}*sd_{k}_{j}" for k in range(j))
+            if lo:
+                terms.append(f"- gk_{j}*({lo})")
+            terms.append(f"- g*gk_{j}*S_{j}")
+            e = " ".join(terms)
+            ls.append(f"hp_{j} = " + ("-" + e[2:] if e.startswith("- ") else e))
+        return ls
+
+    def suffix_matrix(self, src, dst, symmetric):
+        """dst_r_s = sum_{j >= r, k >= s} src(j, k); ``src`` maps (j, k) to a name."""
+        n = self.n
+        ls = []
+        # column suffix sums U_j_k = sum_{i >= j} src(i, k)
+        for k in range(n):
+            ls.append(f"U_{n - 1}_{k} = {src(n - 1, k)}")
+            for j in reversed(range(n - 1)):
+                ls.append(f"U_{j}_{k} = U_{j + 1}_{k} + {src(j, k)}")
+        for r in range(n):
+            s_lo = r if symmetric else 0
+            ls.append(f"{dst}_{r}_{n - 1} = U_{r}_{n - 1}")
+            for s in reversed(range(s_lo, n - 1)):
+                ls.append(f"{dst}_{r}_{s} = {dst}_{r}_{s + 1} + U_{r}_{s}")
+        return ls
+
+    def suffix_vector(self, src, dst):
+        n = self.n
+        ls = [f"{dst}_{n - 1} = {src}_{n - 1}"]
+        ls += [f"{dst}_{r} = {dst}_{r + 1} + {src}_{r}" for r in reversed(range(n - 1))]
+        return ls
+
+    def dtheta(self):
+        return self.suffix_matrix(self.dp, "Dt", True)
+
+    def robot_matrix(self, name, dst, symmetric):
+        """Write the chain-coordinate scalars ``dst_r_s`` into array ``name`` in robot order."""
+        n, o = self.n, self.order
+        ls = []
+        for a in range(n):
+            for b in range(n):
+                r, s = o[a], o[b]
+                if symmetric and r > s:
+                    r, s = s, r
+                ls.append(f"{name}[{a}, {b}] = {dst}_{r}_{s}")
+        return ls
+
+    def robot_vector(self, name, dst):
+        return [f"{name}[{a}] = {dst}_{self.order[a]}" for a in range(self.n)]
+
+    def torque_phi(self):
+        """tq_j = (T^-T B u)_j = tau_theta_j - tau_theta_{j+1}."""
+        n = self.n
+        tt = ["0.0"] * n
+        for col, a in enumerate(self.act):
+            tt[self.order[a]] = f"u[{col}]"
+        ls = []
+        for j in range(n):
+            nxt = tt[j + 1] if j + 1 < n else "0.0"
+            e = tt[j] if nxt == "0.0" else (f"-{nxt}" if tt[j] == "0.0" else f"{tt[j]} - {nxt}")
+            ls.append(f"f_{j} = {e} - hp_{j}" if e != "0.0" else f"f_{j} = -hp_{j}")
+        return ls
+
+    def cholesky(self, A, f, x):
+        """Solve A x = f (A SPD, lower entries ``A(i, j)``, i >= j) in unrolled straight-line code."""
+        n = self.n
+        ls = []
+        for j in range(n):
+            s = A(j, j) + "".join(f" - L_{j}_{k}*L_{j}_{k}" for k in range(j))
+            ls.append(f"L_{j}_{j} = math.sqrt({s})")
+            ls.append(f"r_{j} = 1.0 / L_{j}_{j}")
+            for i in range(j + 1, n):
+                s = A(i, j) + "".join(f" - L_{i}_{k}*L_{j}_{k}" for k in range(j))
+                ls.append(f"L_{i}_{j} = ({s})*r_{j}")
+        for i in range(n):
+            s = f(i) + "".join(f" - L_{i}_{k}*z_{k}" for k in range(i))
+            ls.append(f"z_{i} = ({s})*r_{i}")
+        for i in reversed(range(n)):
+            s = f"z_{i}" + "".join(f" - L_{k}_{i}*{x}_{k}" for k in range(i + 1, n))
+            ls.append(f"{x}_{i} = ({s})*r_{i}")
+        return ls
+
+    # ---- kernels
+    def mass_bias_body(self, D="D", h="h"):
+        return (self.params() + self.diag() + self.angles() + self.rates() + self.pairs_cos() + self.pairs_sin()
+                + self.dphi_offdiag() + self.hphi() + self.dtheta() + self.suffix_vector("hp", "ht")
+                + self.robot_matrix(D, "Dt", True) + self.robot_vector(h, "ht"))
+
+    def forward_body(self, out="out"):
+        n, o = self.n, self.order
+        ls = (self.params() + self.diag() + self.angles() + self.rates() + self.pairs_cos() + self.pairs_sin()
+              + self.dphi_offdiag() + self.hphi() + self.torque_phi())
+        ls += self.cholesky(lambda i, j: self.dp(i, j), lambda i: f"f_{i}", "ap")
+        # ddtheta_r = ddphi_r - ddphi_{r-1}; robot order
+        ls.append(f"{out}[{self.inv[0]}] = ap_0")
+        for r in range(1, n):
+            ls.append(f"{out}[{self.inv[r]}] = ap_{r} - ap_{r - 1}")
+        del o
+        return ls
+
+
+def _function(name, args, lines, ret=None, inline=False):
     # the *_into kernels are called from compiled loops: inline them there (no call
     # boundary, so no reference counting of the array arguments on every call)
-    inline = ', inline="always"' if name.endswith("_into") else ""
-    out = ["", "", f"@njit(cache=True, error_model=\"numpy\"{inline})", f"def {name}({', '.join(args)}):"]
+    opt = ', inline="always"' if inline else ""
+    out = ["", "", f"@njit(cache=True, error_model=\"numpy\"{opt})", f"def {name}({', '.join(args)}):"]
     out += ["    " + ln for ln in lines]
     if ret is not None:
         out.append(f"    return {ret}")
     return out
 
 
-def _cholesky_solve(n, Dname, fname, outname):
-    """Unrolled Cholesky solve D a = f with scalars ``Dname_i_j`` and ``fname_i``."""
-    lines = []
-    for j in range(n):
-        s = f"{Dname}_{j}_{j}" + "".join(f" - L_{j}_{k}*L_{j}_{k}" for k in range(j))
-        lines.append(f"L_{j}_{j} = math.sqrt({s})")
-        for i in range(j + 1, n):
-            s = f"{Dname}_{i}_{j}" if i >= j else f"{Dname}_{j}_{i}"
-            s += "".join(f" - L_{i}_{k}*L_{j}_{k}" for k in range(j))
-            lines.append(f"L_{i}_{j} = ({s}) / L_{j}_{j}")
-    for i in range(n):
-        s = f"{fname}_{i}" + "".join(f" - L_{i}_{k}*z_{k}" for k in range(i))
-        lines.append(f"z_{i} = ({s}) / L_{i}_{i}")
-    for i in reversed(range(n)):
-        s = f"z_{i}" + "".join(f" - L_{k}_{i}*a_{k}" for k in range(i + 1, n))
-        lines.append(f"a_{i} = ({s}) / L_{i}_{i}")
-    for i in range(n):
-        lines.append(f"{outname}[{i}] = a_{i}")
-    return lines
+def generate_source(order: tuple[int, ...], actuated: tuple[bool, ...]) -> str:
+    """Python/numba source of the kernels of a chain structure.
 
+    Parameters
+    ----------
+    order : tuple of int
+        Robot ordering of the chain coordinates (``q[k] = theta[order[k]]``).
+    actuated : tuple of bool
+        Actuated chain joints (chain order).
 
-def generate_source(sm) -> str:
-    """Python/numba source of the kernels of a :class:`SymbolicModel`."""
-    import sympy as sp
-
-    n = sm.n
-    pr = _printer()
-    upper = [(i, j) for i in range(n) for j in range(i, n)]
+    Returns
+    -------
+    str
+        The module text: straight-line code of the closed form of
+        :mod:`underwalk.model.lagrange` (O(n^2) statements per kernel, O(n^3)
+        for the unrolled Cholesky solve), no loops, no slice assignments.
+    """
+    G = _Gen(order, actuated)
+    n = G.n
+    check_links(n, "generated kernels")
+    m = max(len(G.act), 1)
     src = [
         '"""Generated by underwalk.model.codegen: do not edit (regenerated when stale)."""',
         "import math",
         "import numpy as np",
         "from numba import njit",
         f"N = {n}",
-        f"ORDER = {sm.coords.order!r}",
+        f"ORDER = {G.order!r}",
+        f"ACTUATED = {tuple(G.act)!r}",
     ]
-
-    # mass matrix
-    def emit_D(vals, target="D"):
-        ls = [f"{target} = np.empty(({n}, {n}))"]
-        for (i, j), v in zip(upper, vals):
-            ls.append(f"{target}[{i}, {j}] = {v}")
-            if i != j:
-                ls.append(f"{target}[{j}, {i}] = {target}[{i}, {j}]")
-        return ls
-
+    base = G.params() + G.diag() + G.angles()
     src += _function("mass_matrix", ["q", "p"],
-                     _body([sm.D[i, j] for i, j in upper], _unpack(sm, False), emit_D, pr, sm), "D")
-
-    def emit_mat(name, rows, cols):
-        def emit(vals):
-            ls = [f"{name} = np.empty(({rows}, {cols}))"]
-            for k, v in enumerate(vals):
-                ls.append(f"{name}[{k // cols}, {k % cols}] = {v}")
-            return ls
-        return emit
-
-    def emit_vec(name, size):
-        def emit(vals):
-            return [f"{name} = np.empty({size})"] + [f"{name}[{k}] = {v}" for k, v in enumerate(vals)]
-        return emit
-
+                     base + G.pairs_cos() + G.dphi_offdiag() + G.dtheta()
+                     + [f"D = np.empty(({n}, {n}))"] + G.robot_matrix("D", "Dt", True), "D")
+    # C_phi[j, k] = M_jk sin(phi_j - phi_k) w_k; M_jk = l_j gk_k for j < k
+    def cphi(j, k):
+        if j == k:
+            return "0.0"
+        if j < k:
+            return f"l_{j}*gk_{k}*sd_{j}_{k}*w_{k}"
+        return f"(-l_{k}*gk_{j}*sd_{k}_{j}*w_{k})"
     src += _function("coriolis_matrix", ["q", "dq", "p"],
-                     _body(list(sm.C), _unpack(sm, True), emit_mat("C", n, n), pr, sm), "C")
+                     base + G.rates() + G.pairs_sin() + G.suffix_matrix(cphi, "Ct", False)
+                     + [f"C = np.empty(({n}, {n}))"] + G.robot_matrix("C", "Ct", False), "C")
     src += _function("gravity_vector", ["q", "p"],
-                     _body(list(sm.G), _unpack(sm, False), emit_vec("G", n), pr, sm), "G")
-    h = list(sm.bias)
+                     G.params() + G.angles() + [f"gp_{j} = -g*gk_{j}*S_{j}" for j in range(n)]
+                     + G.suffix_vector("gp", "gt") + [f"G = np.empty({n})"] + G.robot_vector("G", "gt"), "G")
     src += _function("bias", ["q", "dq", "p"],
-                     _body(h, _unpack(sm, True), emit_vec("h", n), pr, sm), "h")
-
-    def emit_into(vals):
-        ls = []
-        for (i, j), v in zip(upper, vals[: len(upper)]):
-            ls.append(f"D[{i}, {j}] = {v}")
-            if i != j:
-                ls.append(f"D[{j}, {i}] = D[{i}, {j}]")
-        ls += [f"h[{k}] = {v}" for k, v in enumerate(vals[len(upper):])]
-        return ls
-
-    src += _function("mass_bias_into", ["q", "dq", "p", "D", "h"],
-                     _body([sm.D[i, j] for i, j in upper] + h, _unpack(sm, True), emit_into, pr, sm))
-
-    # forward dynamics: scalars D_i_j (i >= j), f_i = (B u - h)_i, then Cholesky.
-    lower = [(i, j) for i in range(n) for j in range(i + 1)]
-    Bu = [sp.Integer(0)] * n
-    u_syms = sp.symbols(f"_u0:{max(sm.B.shape[1], 1)}")
-    for col in range(sm.B.shape[1]):
-        for row in range(n):
-            if sm.B[row, col] != 0:
-                Bu[row] += sm.B[row, col] * u_syms[col]
-
-    def emit_fd(vals):
-        ls = [f"Dm_{i}_{j} = {v}" for (i, j), v in zip(lower, vals[: len(lower)])]
-        ls += [f"f_{k} = {v}" for k, v in enumerate(vals[len(lower):])]
-        return ls + _cholesky_solve(n, "Dm", "f", "out")
-
-    fd_header = _unpack(sm, True) + [f"_u{k} = u[{k}]" for k in range(sm.B.shape[1])]
-    fd_exprs = [sm.D[i, j] for i, j in lower] + [Bu[k] - h[k] for k in range(n)]
-    src += _function("forward_dynamics_into", ["q", "dq", "u", "p", "out"],
-                     _body(fd_exprs, fd_header, emit_fd, pr, sm))
+                     base + G.rates() + G.pairs_sin() + G.hphi() + G.suffix_vector("hp", "ht")
+                     + [f"h = np.empty({n})"] + G.robot_vector("h", "ht"), "h")
+    src += _function("mass_bias_into", ["q", "dq", "p", "D", "h"], G.mass_bias_body(), inline=True)
+    src += _function("forward_dynamics_into", ["q", "dq", "u", "p", "out"], G.forward_body(), inline=True)
     src += _function("forward_dynamics", ["q", "dq", "u", "p"],
                      [f"out = np.empty({n})", "forward_dynamics_into(q, dq, u, p, out)"], "out")
-
+    kin = " + ".join([f"M_{j}*w_{j}*w_{j}" for j in range(n)]
+                     + [f"2.0*Dp_{j}_{k}*w_{j}*w_{k}" for j in range(n) for k in range(j + 1, n)])
     src += _function("kinetic_energy", ["q", "dq", "p"],
-                     _body([sm.K], _unpack(sm, True), lambda v: [f"K = {v[0]}"], pr, sm), "K")
+                     base + G.rates() + G.pairs_cos() + G.dphi_offdiag() + [f"K = 0.5*({kin})"], "K")
     src += _function("potential_energy", ["q", "p"],
-                     _body([sm.P], _unpack(sm, False), lambda v: [f"P = {v[0]}"], pr, sm), "P")
-    jp = [e for pt in sm.joints for e in pt]
-    src += _function("joint_positions", ["q", "p"],
-                     _body(jp, _unpack(sm, False), emit_mat("X", n + 1, 2), pr, sm), "X")
-    cp = [e for pt in sm.coms_xy for e in pt]
-    src += _function("com_positions", ["q", "p"],
-                     _body(cp, _unpack(sm, False), emit_mat("X", n, 2), pr, sm), "X")
+                     G.params() + G.angles() + ["P = g*(" + " + ".join(f"gk_{j}*C_{j}" for j in range(n)) + ")"], "P")
+    jp = [f"X = np.empty(({n + 1}, 2))", "X[0, 0] = 0.0", "X[0, 1] = 0.0", "x_0 = 0.0", "y_0 = 0.0"]
+    for j in range(n):
+        jp += [f"x_{j + 1} = x_{j} + l_{j}*S_{j}", f"y_{j + 1} = y_{j} + l_{j}*C_{j}",
+               f"X[{j + 1}, 0] = x_{j + 1}", f"X[{j + 1}, 1] = y_{j + 1}"]
+    src += _function("joint_positions", ["q", "p"], G.params() + G.angles() + jp, "X")
+    cp = [f"X = np.empty(({n}, 2))", "x_0 = 0.0", "y_0 = 0.0"]
+    for j in range(n):
+        cp += [f"X[{j}, 0] = x_{j} + c_{j}*S_{j}", f"X[{j}, 1] = y_{j} + c_{j}*C_{j}"]
+        if j < n - 1:
+            cp += [f"x_{j + 1} = x_{j} + l_{j}*S_{j}", f"y_{j + 1} = y_{j} + l_{j}*C_{j}"]
+    src += _function("com_positions", ["q", "p"], G.params() + G.angles() + cp, "X")
     src += _function("foot_position", ["q", "p"],
-                     _body(list(sm.foot), _unpack(sm, False), emit_vec("X", 2), pr, sm), "X")
-    Jf = sm.foot_jacobian
-    src += _function("foot_jacobian", ["q", "p"],
-                     _body(list(Jf), _unpack(sm, False), emit_mat("J", 2, n), pr, sm), "J")
-    vf = list(Jf * sp.Matrix(sm.dq))
+                     G.params() + G.angles()
+                     + ["X = np.empty(2)", "X[0] = " + " + ".join(f"l_{j}*S_{j}" for j in range(n)),
+                        "X[1] = " + " + ".join(f"l_{j}*C_{j}" for j in range(n))], "X")
+    # d foot / d theta_r = sum_{j >= r} l_j (C_j, -S_j)
+    fj = [f"jx_{n - 1} = l_{n - 1}*C_{n - 1}", f"jy_{n - 1} = -l_{n - 1}*S_{n - 1}"]
+    for r in reversed(range(n - 1)):
+        fj += [f"jx_{r} = jx_{r + 1} + l_{r}*C_{r}", f"jy_{r} = jy_{r + 1} - l_{r}*S_{r}"]
+    fj.append(f"Jf = np.empty((2, {n}))")
+    for a in range(n):
+        fj += [f"Jf[0, {a}] = jx_{G.order[a]}", f"Jf[1, {a}] = jy_{G.order[a]}"]
+    src += _function("foot_jacobian", ["q", "p"], G.params() + G.angles() + fj, "Jf")
     src += _function("foot_velocity", ["q", "dq", "p"],
-                     _body(vf, _unpack(sm, True), emit_vec("V", 2), pr, sm), "V")
+                     G.params() + G.angles() + G.rates()
+                     + ["V = np.empty(2)", "V[0] = " + " + ".join(f"l_{j}*w_{j}*C_{j}" for j in range(n)),
+                        "V[1] = -(" + " + ".join(f"l_{j}*w_{j}*S_{j}" for j in range(n)) + ")"], "V")
+    del m
     return "\n".join(src) + "\n"
 
 
 # --------------------------------------------------------------------------- cache
 
 
-def _write_atomic(path: Path, text: str) -> None:
+class CodegenError(UnderwalkError, RuntimeError):
+    """Generated code failed to compile or import; nothing was cached."""
+
+
+def _check_source(text: str, path: Path, name: str | None = None) -> None:
+    """Byte-compile and execute ``text`` (written at ``path``) in a scratch namespace; raise CodegenError if it fails.
+
+    Catches what a bad generator produces: SyntaxError, RecursionError or
+    MemoryError of Python's compiler on a huge expression, and import errors.
+    """
+    try:
+        code = compile(text, str(path), "exec")
+        exec(code, {"__name__": f"_underwalk_check_{path.stem}", "__file__": str(path)})
+    except (SyntaxError, RecursionError, MemoryError, ImportError, NameError, TypeError, ValueError) as e:
+        raise CodegenError(f"generated module {name or path.name} does not compile or import"
+                           f" ({type(e).__name__}: {e}); it was not cached") from e
+
+
+def _publish(path: Path, text: str) -> None:
+    """Write ``text`` to a unique temporary file beside ``path``, check it, then rename it into place.
+
+    A module that fails :func:`_check_source` never reaches ``path``, so no
+    later process finds a broken module in the cache.
+    """
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.chmod(tmp, 0o644)          # mkstemp makes 0600; a shared cache must be readable by all
-    os.replace(tmp, path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.chmod(tmp, 0o644)          # mkstemp makes 0600; a shared cache must be readable by all
+        _check_source(text, Path(tmp), path.name)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def cache_entries() -> list[Path]:
     """The generated modules in the cache (model kernels and simulators)."""
     d = cache_dir()
-    return sorted(d.glob("underwalk_*.py")) if d.exists() else []
+    return sorted(d.glob("underwalk_*.py")) if d.is_dir() else []
 
 
 def clear_cache() -> int:
@@ -341,7 +457,7 @@ def clear_cache() -> int:
         p.unlink(missing_ok=True)
         n += 1
     pyc = d / "__pycache__"
-    if pyc.exists():
+    if pyc.is_dir():
         n += sum(1 for _ in pyc.iterdir())
         shutil.rmtree(pyc, ignore_errors=True)
     return n
@@ -355,7 +471,7 @@ def _import(path: Path, name: str):
     sys.modules[name] = module
     try:
         spec.loader.exec_module(module)
-    except Exception:
+    except BaseException:
         del sys.modules[name]
         raise
     return module
@@ -393,34 +509,55 @@ def templated_module(model, template: Path, prefix: str, imports: str, extra_sou
         header = (f'"""Generated from {Path(template).name} for {gen_name}: do not edit."""\n'
                   f"from {gen_name} import ({imports})\n"
                   "from underwalk.constraints._compiled import eval_packed\n")
-        _write_atomic(path, header + text)
+        _publish(path, header + text)
     module = _import(path, name)
     _TEMPLATED[key] = module
     return module
 
 
-def load_kernels(order: tuple[int, ...], actuated: tuple[bool, ...], symbolic=None):
+def _say(msg: str) -> None:
+    print(f"underwalk: {msg}", file=sys.stderr, flush=True)
+
+
+#: Chains with at least this many links report code generation on stderr.
+PROGRESS_MIN_LINKS = 8
+
+
+def load_kernels(order: tuple[int, ...], actuated: tuple[bool, ...]):
     """Return the compiled kernel module for a chain structure.
 
     Parameters
     ----------
     order, actuated
         Structure of the chain (see :class:`underwalk.model.chain.Coordinates`).
-    symbolic : callable, optional
-        Returns the :class:`SymbolicModel`; called only on a cache miss.
 
     Returns
     -------
     module, path, bool
         The imported module, the path of its source, and whether it was
         generated in this call (cache miss).
+
+    Raises
+    ------
+    ParameterError
+        The chain has more links than :func:`max_links`.
+    CodegenError
+        The generated module does not compile (nothing is cached).
     """
+    import time
+
+    n = len(order)
+    check_links(n, "generated kernels")
     key = structure_key(order, actuated)
     name = f"underwalk_gen_{key}"
     path = cache_dir() / f"{name}.py"
     generated = False
     if not path.exists():
-        sm = symbolic()
-        _write_atomic(path, generate_source(sm))
+        t0 = time.perf_counter()
+        text = generate_source(order, actuated)
+        _publish(path, text)
         generated = True
+        if n >= PROGRESS_MIN_LINKS:
+            _say(f"generated the {n}-link model kernels ({len(text) // 1024} kB, {time.perf_counter() - t0:.2f} s);"
+                 " numba compiles each kernel on its first call (seconds each at this size)")
     return _import(path, name), path, generated

@@ -76,9 +76,7 @@ class Model:
         self._p.flags.writeable = False
         from .codegen import load_kernels
 
-        self.kernels, self.kernel_path, self.generated = load_kernels(
-            coords.order, params.actuated, lambda: self.symbolic
-        )
+        self.kernels, self.kernel_path, self.generated = load_kernels(coords.order, params.actuated)
         act = [k for k in range(self.n) if params.actuated[coords.order[k]]]
         B = np.zeros((self.n, len(act)))
         for col, k in enumerate(act):

@@ -1,18 +1,32 @@
 """Symbolic Euler-Lagrange derivation of a planar n-link chain (thesis ch. 3).
 
-Kinetic and potential energy are built link by link, D(q) is the Hessian of K
-in dq (thesis 3.53), C(q, dq) comes from the Christoffel symbols of D, so
-that dD/dt - 2C is skew-symmetric, and G(q) = dP/dq. D is never inverted
-symbolically.
+The kinetic energy of a serial chain, written in the absolute link angles
+``phi_j = theta_1 + ... + theta_j``, has a closed form (product-to-sum, no
+``trigsimp``)::
 
-Speed: instead of expanding the velocities into products of sines and cosines
-and calling ``trigsimp`` (about 34 s for the 4-link), the translational
-kinetic energy is written directly in product-to-sum form,
+    K = 1/2 sum_{j,k} M_jk cos(phi_j - phi_k) dphi_j dphi_k
+    M_jk = l_j g_k  (j < k),   M_jj = m_j c_j^2 + I_j + l_j^2 R_{j+1}
+    g_k = m_k c_k + l_k R_{k+1},   R_k = m_k + ... + m_n  (R_{n+1} = 0)
 
-    |v_ci|^2 = sum_{j,k <= i} a_j a_k dphi_j dphi_k cos(phi_j - phi_k),
+(``|v_ci|^2 = sum_{j,k <= i} a_j a_k dphi_j dphi_k cos(phi_j - phi_k)`` with
+``a_j = l_j`` for ``j < i`` and ``a_i = c_i``, summed over the links with
+weights m_i, plus the rotational terms). The potential energy is
+``P = g sum_j g_j cos phi_j``. In the absolute angles the mass matrix is
+``D_phi[j, k] = M_jk cos(phi_j - phi_k)`` and the Christoffel matrix (first
+kind) is ``C_phi[j, k] = M_jk sin(phi_j - phi_k) dphi_k`` (zero diagonal).
+Since ``phi = T theta`` with the constant lower-triangular matrix of ones
+``T``, the relative-angle quantities are ``D = T^T D_phi T``,
+``C = T^T C_phi T`` (Christoffel symbols transform as tensors under a linear
+change of coordinates, so dD/dt - 2C stays skew) and ``G = T^T G_phi``, i.e.
+suffix sums ``D[r, s] = sum_{j >= r, k >= s} D_phi[j, k]``.
 
-with ``a_j = l_j`` for ``j < i`` and ``a_i = c_i``; ``phi_j - phi_k`` is a
-sum of relative angles, so D comes out already simplified.
+D and C are therefore built directly from the kinetic-energy terms, never by
+differentiating an expanded K (which doubled in cost per link and gave a
+45,000-character K at 10 links). D, C, G are expanded into monomials for
+chains of up to ``EXPAND_MAX_LINKS`` links (readable LaTeX); longer chains
+keep the sums of products, which stay polynomial in n. D is never inverted
+symbolically. The numeric kernels (:mod:`underwalk.model.codegen`) use the
+same closed form and do not need SymPy at all.
 
 This module imports SymPy; nothing on the numeric hot path imports it.
 """
@@ -125,7 +139,59 @@ def _cos_sum(angles):
     return sp.cos(sp.Add(*angles)) if angles else sp.Integer(1)
 
 
-def derive(coords: Coordinates, actuated: tuple[bool, ...]) -> SymbolicModel:
+def inertia_coefficients(L, m, c, J):
+    """Absolute-angle inertia and gravity coefficients of a serial chain.
+
+    Works on SymPy symbols and on floats alike.
+
+    Parameters
+    ----------
+    L, m, c, J : sequence, length n
+        Link lengths [m], masses [kg], COM distances from the proximal joint
+        [m] and inertias about the COM [kg m^2], chain order.
+
+    Returns
+    -------
+    M : list of lists, (n, n)
+        ``M_jk`` of ``K = 1/2 sum M_jk cos(phi_j - phi_k) dphi_j dphi_k`` [kg m^2].
+    gk : list, (n,)
+        ``g_k = m_k c_k + l_k R_{k+1}`` [kg m]: ``P = g sum_k g_k cos phi_k``.
+    """
+    n = len(L)
+    R = [0] * (n + 1)
+    for k in reversed(range(n)):
+        R[k] = R[k + 1] + m[k]
+    gk = [m[k] * c[k] + L[k] * R[k + 1] for k in range(n)]
+    M = [[0] * n for _ in range(n)]
+    for j in range(n):
+        M[j][j] = m[j] * c[j] ** 2 + J[j] + L[j] ** 2 * R[j + 1]
+        for k in range(j + 1, n):
+            M[j][k] = M[k][j] = L[j] * gk[k]
+    return M, gk
+
+
+def _suffix2(A, n):
+    """``B[r][s] = sum_{j >= r, k >= s} A[j][k]`` (the congruence T^T A T)."""
+    col = [[None] * n for _ in range(n)]
+    for k in range(n):
+        acc = sp.Integer(0)
+        for j in reversed(range(n)):
+            acc = acc + A[j][k]
+            col[j][k] = acc
+    out = [[None] * n for _ in range(n)]
+    for r in range(n):
+        acc = sp.Integer(0)
+        for s in reversed(range(n)):
+            acc = acc + col[r][s]
+            out[r][s] = acc
+    return out
+
+
+#: Chains up to this many links get D, C, G, K, P expanded into monomials.
+EXPAND_MAX_LINKS = 6
+
+
+def derive(coords: Coordinates, actuated: tuple[bool, ...], progress=None) -> SymbolicModel:
     """Derive D, C, G, energies and kinematics for a chain.
 
     Parameters
@@ -134,8 +200,32 @@ def derive(coords: Coordinates, actuated: tuple[bool, ...]) -> SymbolicModel:
         Robot ordering of the chain coordinates; ``coords.n`` is the number of links.
     actuated : tuple of bool
         Which chain joints are actuated (chain order).
+    progress : callable, optional
+        Called with one line of text per phase (e.g. ``print`` to stderr).
+        By default chains of 8 or more links report their phases on stderr.
+
+    Notes
+    -----
+    Closed form of the module docstring; the cost grows as n^4 (C) instead
+    of doubling per link. Bounded by :func:`underwalk.model.codegen.max_links`.
     """
+    import time
+
+    from .codegen import check_links
+
     n = coords.n
+    check_links(n, "derive")
+    if progress is None and n >= 8:
+        import sys
+
+        def progress(msg):
+            print(f"underwalk: {n}-link model: {msg}", file=sys.stderr, flush=True)
+    t0 = time.perf_counter()
+
+    def say(msg):
+        if progress is not None:
+            progress(f"{msg} ({time.perf_counter() - t0:.1f} s)")
+
     q = list(sp.symbols(f"q_1:{n + 1}", real=True))
     dq = list(sp.symbols(f"dq_1:{n + 1}", real=True))
     L = list(sp.symbols(f"l_1:{n + 1}", positive=True))
@@ -143,52 +233,65 @@ def derive(coords: Coordinates, actuated: tuple[bool, ...]) -> SymbolicModel:
     c = list(sp.symbols(f"c_1:{n + 1}", nonnegative=True))
     J = list(sp.symbols(f"I_1:{n + 1}", nonnegative=True))
     g = sp.Symbol("g", nonnegative=True)
+    expand = sp.expand if n <= EXPAND_MAX_LINKS else (lambda e: e)
 
     inv = coords.inverse
+    order = coords.order
     th = [q[inv[j]] for j in range(n)]       # chain angle j in robot symbols
     dth = [dq[inv[j]] for j in range(n)]
     phi = [sp.Add(*th[: i + 1]) for i in range(n)]
     dphi = [sp.Add(*dth[: i + 1]) for i in range(n)]
+    M, gk = inertia_coefficients(L, m, c, J)
+    M = [[sp.expand(e) for e in row] for row in M]
+    gk = [sp.expand(e) for e in gk]
 
-    # Kinetic energy, product-to-sum form (module docstring).
-    K = sp.Integer(0)
-    for i in range(n):
-        a = [L[j] for j in range(i)] + [c[i]]
-        v2 = sp.Integer(0)
-        for j in range(i + 1):
-            for k in range(i + 1):
-                lo, hi = min(j, k), max(j, k)
-                v2 += a[j] * a[k] * dphi[j] * dphi[k] * _cos_sum(th[lo + 1: hi + 1])
-        K += sp.Rational(1, 2) * m[i] * v2 + sp.Rational(1, 2) * J[i] * dphi[i] ** 2
-    K = sp.expand(K)
+    # cos/sin(phi_j - phi_k) for j > k: a sum of consecutive relative angles
+    cos_d = {(j, k): _cos_sum(th[k + 1: j + 1]) for j in range(n) for k in range(j)}
+    sin_d = {(j, k): sp.sin(sp.Add(*th[k + 1: j + 1])) for j in range(n) for k in range(j)}
+
+    def cphi(j, k):
+        return sp.Integer(1) if j == k else cos_d[max(j, k), min(j, k)]
+
+    def sphi(j, k):  # sin(phi_j - phi_k)
+        if j == k:
+            return sp.Integer(0)
+        return sin_d[j, k] if j > k else -sin_d[k, j]
+
+    K = sp.Rational(1, 2) * sp.Add(*[M[j][k] * cphi(j, k) * dphi[j] * dphi[k]
+                                     for j in range(n) for k in range(n)])
+    K = expand(K)
+    say("kinetic energy")
 
     joints = [(sp.Integer(0), sp.Integer(0))]
     coms_xy = []
-    P = sp.Integer(0)
     x = sp.Integer(0)
     y = sp.Integer(0)
     for i in range(n):
         coms_xy.append((x + c[i] * sp.sin(phi[i]), y + c[i] * sp.cos(phi[i])))
-        P += m[i] * g * coms_xy[-1][1]
         x = x + L[i] * sp.sin(phi[i])
         y = y + L[i] * sp.cos(phi[i])
         joints.append((x, y))
-    P = sp.expand(P)
+    P = expand(g * sp.Add(*[gk[j] * sp.cos(phi[j]) for j in range(n)]))
 
-    D = sp.Matrix(n, n, lambda r, s: sp.expand(sp.diff(K, dq[r], dq[s])))
-    # Christoffel symbols of the first kind: C_kj = sum_i G_kji dq_i.
-    dD = [D.diff(qi) for qi in q]
-    C = sp.zeros(n, n)
-    for k in range(n):
-        for j in range(n):
-            expr = sp.Integer(0)
-            for i in range(n):
-                expr += sp.Rational(1, 2) * (dD[i][k, j] + dD[j][k, i] - dD[k][i, j]) * dq[i]
-            C[k, j] = sp.expand(expr)
-    G = sp.Matrix([sp.expand(sp.diff(P, qi)) for qi in q])
+    Dphi = [[M[j][k] * cphi(j, k) for k in range(n)] for j in range(n)]
+    Dth = _suffix2(Dphi, n)
+    D = sp.Matrix(n, n, lambda a, b: sp.expand(Dth[order[a]][order[b]]) if a <= b else 0)
+    for a in range(n):
+        for b in range(a):
+            D[a, b] = D[b, a]
+    say("mass matrix")
+
+    Cphi = [[M[j][k] * sphi(j, k) * dphi[k] for k in range(n)] for j in range(n)]
+    Cth = _suffix2(Cphi, n)
+    C = sp.Matrix(n, n, lambda a, b: expand(Cth[order[a]][order[b]]))
+    say("Coriolis matrix")
+    Gphi = [-g * gk[j] * sp.sin(phi[j]) for j in range(n)]
+    Gth = [sp.Add(*Gphi[r:]) for r in range(n)]
+    G = sp.Matrix([expand(Gth[order[a]]) for a in range(n)])
 
     act_robot = [k for k in range(n) if actuated[coords.order[k]]]
     B = sp.zeros(n, len(act_robot))
     for col, k in enumerate(act_robot):
         B[k, col] = 1
+    say("done")
     return SymbolicModel(q, dq, L, m, c, J, g, D, C, G, K, P, joints, coms_xy, B, coords)

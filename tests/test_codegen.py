@@ -1,0 +1,179 @@
+"""Generated kernels: large chains, the link bound, and a cache that never keeps a broken module."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pinocchio_reference as pin_ref  # noqa: E402  (test helper beside the tests; needs pinocchio)
+import pytest
+import sympy as sp
+from scipy.integrate import solve_ivp
+
+import underwalk as uw
+from underwalk.errors import ConfigError, ParameterError
+from underwalk.model import codegen
+from underwalk.model.chain import Coordinates
+from underwalk.model.lagrange import derive
+
+
+def _chain(n, seed):
+    rng = np.random.default_rng(seed)
+    lengths = rng.uniform(0.2, 0.6, n)
+    return uw.planar_chain(lengths, rng.uniform(0.2, 2.0, n), lengths * rng.uniform(0.1, 0.9, n),
+                           rng.uniform(0.001, 0.05, n), gravity=9.81)
+
+
+def _passive_swing(model, t_end):
+    """Integrate the zero-torque chain from a bent posture at rest; return (E0, E(t), K(t))."""
+    n = model.n
+    q0 = 0.4 * np.sin(np.arange(1, n + 1))          # a bent, non-symmetric posture
+    x0 = np.r_[q0, np.zeros(n)]
+    sol = solve_ivp(lambda t, x: np.r_[x[n:], model.forward_dynamics(x[:n], x[n:])], (0.0, t_end), x0,
+                    method="DOP853", rtol=1e-10, atol=1e-10, t_eval=np.linspace(0.0, t_end, 41))
+    assert sol.success, sol.message
+    E = np.array([model.total_energy(x[:n], x[n:]) for x in sol.y.T])
+    K = np.array([model.kinetic_energy(x[:n], x[n:]) for x in sol.y.T])
+    return E[0], E, K
+
+
+def _check_large_chain(n, seed):
+    t0 = time.perf_counter()
+    model = _chain(n, seed)
+    # a fresh structure may come from the cache (another test run): the bound is on a cold build
+    # of at most 60 s at 10 links (issue 8); here generation + import is a fraction of a second
+    assert time.perf_counter() - t0 < 60.0
+    # independent reference: Pinocchio's CRBA / RNEA on the same chain (chain coordinates)
+    pm, pd = pin_ref.build(model.params)
+    rng = np.random.default_rng(seed + 1)
+    for _ in range(5):
+        q = rng.uniform(-np.pi, np.pi, n)
+        dq = rng.uniform(-3, 3, n)
+        D_ref, Cdq_ref, G_ref = pin_ref.dynamics(pm, pd, q, dq)
+        scale = np.abs(D_ref).max()
+        # both exact up to rounding; sums of ~n^4 terms: 1e-10 relative is ~1e5 ulps of slack
+        np.testing.assert_allclose(model.mass_matrix(q), D_ref, rtol=0, atol=1e-10 * scale)
+        np.testing.assert_allclose(model.coriolis_matrix(q, dq) @ dq, Cdq_ref, rtol=0,
+                                   atol=1e-10 * max(scale, np.abs(Cdq_ref).max()))
+        np.testing.assert_allclose(model.gravity_vector(q), G_ref, rtol=0, atol=1e-10 * np.abs(G_ref).max())
+        tau = rng.uniform(-1, 1, model.m)
+        ddq = model.forward_dynamics(q, dq, tau)
+        resid = D_ref @ ddq + Cdq_ref + G_ref - model.input_matrix() @ tau
+        # Cholesky backward error ~ cond(D) eps |rhs|; cond(D) of these chains < 1e5
+        assert np.abs(resid).max() < 1e-9 * max(1.0, np.abs(Cdq_ref + G_ref).max())
+
+    E0, E, K = _passive_swing(model, 1.0)
+    assert K.max() > 10.0       # [J]: the chain really falls and swings (measured: 400-550 J)
+    # DOP853 at rtol = atol = 1e-10: local errors ~1e-10 of |x| per step, accumulated over a few
+    # hundred steps; measured drift ~1e-10 of the peak kinetic energy, bound 1e-7 (1000x margin).
+    # A wrong Coriolis or gravity term breaks conservation at the 1e-2 level or worse.
+    assert np.abs(E - E0).max() < 1e-7 * K.max()
+
+    # the symbolic derivation (LaTeX, tests) handles the size too and agrees with the kernels
+    sm = model.symbolic
+    q = rng.uniform(-np.pi, np.pi, n)
+    dq = rng.uniform(-3, 3, n)
+    subs = dict(zip(sm.params, model.p.tolist())) | dict(zip(sm.q, q.tolist())) | dict(zip(sm.dq, dq.tolist()))
+    D_sym = np.array(sm.D.xreplace(subs).evalf(), dtype=float)
+    h_sym = np.array(sm.bias.xreplace(subs).evalf(), dtype=float).ravel()
+    np.testing.assert_allclose(D_sym, model.mass_matrix(q), rtol=0, atol=1e-10 * np.abs(D_sym).max())
+    np.testing.assert_allclose(h_sym, model.bias(q, dq), rtol=0, atol=1e-10 * max(1.0, np.abs(h_sym).max()))
+
+
+def test_ten_link_chain_derives_compiles_and_conserves_energy():
+    _check_large_chain(10, 10)
+
+
+@pytest.mark.slow
+def test_twelve_link_chain_derives_compiles_and_conserves_energy():
+    _check_large_chain(12, 12)
+
+
+def test_closed_form_matches_textbook_lagrange_with_permuted_coordinates():
+    """The closed form (lagrange.py) against D = Hessian of K built from the COM velocities.
+
+    The textbook route: positions of the COMs, their velocities by the chain
+    rule, K = sum 1/2 m |v|^2 + 1/2 I dphi^2, D = d^2K/ddq^2, G = dP/dq;
+    compared numerically at random states for a 3-link chain in a permuted
+    robot order (so the coordinate map is exercised as well).
+    """
+    coords = Coordinates((1, 2, 0), ("a", "b", "c"), "test")
+    sm = derive(coords, (False, True, True))
+    n = 3
+    inv = coords.inverse
+    th = [sm.q[inv[j]] for j in range(n)]
+    dth = [sm.dq[inv[j]] for j in range(n)]
+    K = 0
+    P = 0
+    for i in range(n):
+        phi = sum(th[: i + 1])
+        x = sum(sm.lengths[j] * sp.sin(sum(th[: j + 1])) for j in range(i)) + sm.coms[i] * sp.sin(phi)
+        y = sum(sm.lengths[j] * sp.cos(sum(th[: j + 1])) for j in range(i)) + sm.coms[i] * sp.cos(phi)
+        vx = sum(sp.diff(x, t) * dt for t, dt in zip(th, dth))
+        vy = sum(sp.diff(y, t) * dt for t, dt in zip(th, dth))
+        K += sp.Rational(1, 2) * sm.masses[i] * (vx**2 + vy**2) + sp.Rational(1, 2) * sm.inertias[i] * sum(dth[: i + 1])**2
+        P += sm.masses[i] * sm.g * y
+    D_ref = sp.hessian(K, sm.dq)
+    G_ref = sp.Matrix([sp.diff(P, qi) for qi in sm.q])
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        vals = dict(zip(sm.params, rng.uniform(0.1, 2.0, len(sm.params)))) | dict(zip(sm.q, rng.uniform(-3, 3, n)))
+        vals |= dict(zip(sm.dq, rng.uniform(-3, 3, n)))
+        for a, b in ((sm.D, D_ref), (sm.G, G_ref), (sp.Matrix([sm.K]), sp.Matrix([K]))):
+            # evaluation of the same polynomial-trigonometric functions in different forms: ~1e-15
+            np.testing.assert_allclose(np.array(a.xreplace(vals).evalf(), dtype=float),
+                                       np.array(b.xreplace(vals).evalf(), dtype=float), rtol=1e-12, atol=1e-12)
+
+
+def test_generated_statements_stay_short_for_large_chains(monkeypatch):
+    # the 10-link failure was one 45,000-character sum: Python's compiler recursed per term.
+    # Every statement here is a sum over at most n (or n^2 for the kinetic energy) short terms.
+    n = 24
+    monkeypatch.setenv("UNDERWALK_MAX_LINKS", str(n))      # past the default bound, deliberately
+    text = codegen.generate_source(tuple(range(n)), (False,) + (True,) * (n - 1))
+    longest = max(len(line) for line in text.splitlines())
+    assert longest < 12_000, longest
+    compile(text, "<24-link>", "exec")          # would raise RecursionError on a deep expression
+
+
+def test_link_bound_is_enforced_with_a_clear_message(monkeypatch):
+    monkeypatch.setenv("UNDERWALK_MAX_LINKS", "3")
+    with pytest.raises(ParameterError, match=r"4-link chain .* is above the bound links = 3.*UNDERWALK_MAX_LINKS=N"):
+        uw.planar_chain([1.0] * 4, [1.0] * 4, [0.5] * 4, [0.1] * 4)
+    with pytest.raises(ParameterError, match="UNDERWALK_MAX_LINKS"):
+        derive(uw.CHAIN(4), (False, True, True, True))
+    monkeypatch.setenv("UNDERWALK_MAX_LINKS", "lots")
+    with pytest.raises(ConfigError, match=r"\$UNDERWALK_MAX_LINKS = 'lots'"):
+        codegen.max_links()
+    monkeypatch.delenv("UNDERWALK_MAX_LINKS")
+    assert codegen.max_links() >= 12          # the 12-link target of issue 8 is within the default bound
+
+
+def _fresh_cache(monkeypatch, tmp_path):
+    d = tmp_path / "cache"
+    monkeypatch.setenv("UNDERWALK_CACHE_DIR", str(d))
+    return d
+
+
+@pytest.mark.parametrize("breakage", ["recursion", "syntax", "import"])
+def test_module_that_fails_to_compile_is_never_cached(monkeypatch, tmp_path, breakage):
+    cache = _fresh_cache(monkeypatch, tmp_path)
+    real = codegen.generate_source
+
+    def broken(order, actuated):
+        text = real(order, actuated)
+        if breakage == "recursion":      # what the old generator did at 10 links: one enormous sum
+            return text + "X = " + " + ".join(["q"] * 200_000) + "\n"
+        if breakage == "syntax":          # a truncated statement
+            return text[: len(text) // 2] + "\nx = (1 +\n"
+        return "import underwalk_no_such_module_xyz\n" + text
+
+    monkeypatch.setattr(codegen, "generate_source", broken)
+    order, act = (1, 0), (True, False)              # a structure no other test uses
+    with pytest.raises(codegen.CodegenError, match="does not compile or import.*not cached"):
+        codegen.load_kernels(order, act)
+    assert not list(cache.glob("underwalk_gen_*.py"))
+    assert not [p for p in cache.iterdir() if p.name.endswith(".tmp")]     # no temporary left behind
+    monkeypatch.setattr(codegen, "generate_source", real)
+    module, path, generated = codegen.load_kernels(order, act)
+    assert generated and path.exists() and module.N == 2

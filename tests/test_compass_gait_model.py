@@ -51,8 +51,9 @@ def test_parameters_from_file(cg):
     assert str(compass_gait_path()).endswith("compass_gait.toml")
     l1, l2 = cg.params.links
     # half the hip mass on each leg's hip end: 10 kg, COM 0.75 m from the foot, I = 2 * 5 * 0.25^2
-    assert (l1.mass, l1.com, l1.length) == (pytest.approx(10.0), pytest.approx(0.75), 1.0)
-    assert (l2.mass, l2.com) == (pytest.approx(10.0), pytest.approx(0.25))
+    # a few products and sums of short binary fractions: exact up to one rounding
+    assert (l1.mass, l1.com, l1.length) == (pytest.approx(10.0, rel=1e-15), pytest.approx(0.75, rel=1e-15), 1.0)
+    assert (l2.mass, l2.com) == (pytest.approx(10.0, rel=1e-15), pytest.approx(0.25, rel=1e-15))
     assert l1.inertia == pytest.approx(0.625, rel=1e-15) and l2.inertia == pytest.approx(0.625, rel=1e-15)
     assert cg.is_symmetric() and C.is_symmetric(cg)
     assert cg.params.gravity == G
@@ -134,7 +135,7 @@ def test_impact_matches_goswami_closed_form(cg):
         for alpha in (0.15, 0.2, 0.3):
             # heel strike on the slope: isosceles triangle about the ground normal
             q = np.array([gamma + alpha, math.pi - 2 * alpha])
-            assert abs(C.swing_foot_height(cg, q, gamma)) < 1e-14
+            assert abs(C.swing_foot_height(cg, q, gamma)) < 1e-14     # cosines of O(1) angles: rounding
             # walking toward +x: the stance leg rotates clockwise (dtheta1 > 0), the swing leg swings
             # forward (its absolute angle phi2 = theta1 + theta2 decreases)
             d1, dphi2 = rng.uniform(0.5, 2.0), rng.uniform(-3.0, -0.5)
@@ -160,16 +161,20 @@ def test_relabel_on_the_strike_posture(cg):
     alpha = 0.2
     q = np.array([alpha, math.pi - 2 * alpha])
     qn = C.relabel(cg, q)
-    np.testing.assert_allclose(qn, [-alpha, math.pi + 2 * alpha], atol=1e-15)
+    np.testing.assert_allclose(qn, [-alpha, math.pi + 2 * alpha], atol=1e-15)    # sums of angles ~ pi: rounding
     np.testing.assert_array_equal(qn, cg.relabel(q))
 
 
 def test_overrides_and_file_errors(tmp_path):
     w = robots.compass_gait(mass_hip=20.0, center_of_mass_leg=0.3)
     l1, l2 = w.params.links
-    assert l1.mass == pytest.approx(15.0)
-    assert l2.com == pytest.approx(5 * 0.3 / 15)            # m b / (m + mH/2) from the hip
-    assert l1.com == pytest.approx((5 * 0.7 + 10 * 1.0) / 15)
+    # the formulas of the module docstring, evaluated in another order: a few roundings
+    assert l1.mass == pytest.approx(15.0, rel=1e-14)
+    assert l2.com == pytest.approx(5 * 0.3 / 15, rel=1e-14)            # m b / (m + mH/2) from the hip
+    assert l1.com == pytest.approx((5 * 0.7 + 10 * 1.0) / 15, rel=1e-14)
+    # the point-mass inertia about the COM of the swing link: m (b - c)^2 + (mH / 2) c^2
+    c = 5 * 0.3 / 15
+    assert l2.inertia == pytest.approx(5 * (0.3 - c) ** 2 + 10 * c ** 2, rel=1e-14)
     assert w.is_symmetric()
     with pytest.raises(ParameterError, match=r"center_of_mass_leg = 1.5 m"):
         robots.compass_gait(center_of_mass_leg=1.5)

@@ -64,7 +64,12 @@ ALL = ["compass-gait", "four-link-ideal", "four-link-ctu", "four-link-ctu-chain"
 
 
 def _states(model, rng, k=5):
-    """Random states: angles within a few radians, velocities a few rad/s."""
+    """Random states: angles within a few radians, velocities a few rad/s.
+
+    The impact laws are algebraic identities of the impact equations and hold at any configuration
+    (the swing foot's position only fixes the point the momentum is taken about), so the foot need
+    not be on the ground; the compass-gait tests also use real strike postures.
+    """
     for _ in range(k):
         yield rng.uniform(-2.0, 2.0, model.n), rng.uniform(-3.0, 3.0, model.n)
 
@@ -128,7 +133,7 @@ def test_extended_mass_matrix_blocks(walkers, name):
         np.testing.assert_allclose(De, De.T, rtol=0, atol=1e-14)      # built symmetric, rounding only
         assert np.linalg.eigvalsh(De).min() > 0
         M = sum(k.mass for k in model.params.links)
-        np.testing.assert_allclose(De[n:, n:], M * np.eye(2), rtol=1e-15)
+        np.testing.assert_allclose(De[n:, n:], M * np.eye(2), rtol=1e-15)    # a sum of n masses: one rounding
         # the KE form with a moving pivot against the per-link velocity recursion
         p_dot = rng.uniform(-1, 1, 2)
         dqe = np.concatenate((dq, p_dot))
@@ -189,6 +194,7 @@ def test_impact_laws(walkers, name):
         K_after = _kinetic_energy(model, q, res.dq, res.lift_off_velocity)
         assert K_after <= K_before * (1 + 1e-13)       # rounding of K sums
         assert res.energy_loss >= 0
+        # K- - K+ cancels when the loss is small: absolute 1e-12 K-, relative 1e-9 for the rest
         assert res.energy_loss == pytest.approx(K_before - K_after, rel=1e-9, abs=1e-12 * K_before)
 
 
@@ -226,7 +232,7 @@ def test_impact_single_rod_closed_form():
     assert res.dq[0] == pytest.approx(w, rel=1e-12)     # a 1-link system: rounding only
     # the old pivot (now free) moves with the rod: v_p = -l t w+
     t = np.array([math.cos(th), -math.sin(th)])
-    np.testing.assert_allclose(res.lift_off_velocity, -l * t * w, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(res.lift_off_velocity, -l * t * w, rtol=1e-12, atol=1e-15)   # rounding only
 
 
 @pytest.mark.parametrize("name", ["compass-gait", "four-link-ctu", "random-3"])
@@ -256,6 +262,7 @@ def test_impact_ground_frame_invariant_under_rotating_the_picture(walkers, name)
 
 def test_ground_frame_components():
     # a vertical push on a slope: its normal component is cos(gamma), the tangential one -sin(gamma)
+    # (the same products of the same cosines: exact up to one rounding, atol 1e-16 for the zeros)
     g = 0.3
     np.testing.assert_allclose(C.to_ground_frame([0.0, 1.0], g), [-math.sin(g), math.cos(g)], rtol=1e-15)
     # the ground's own downhill tangent (cos g, -sin g) is (1, 0) in the ground frame, its normal (0, 1)
@@ -331,7 +338,7 @@ def test_relabel_is_the_same_robot_walked_from_the_other_end(walkers):
         np.testing.assert_allclose(Vn, V[::-1] - V[-1], atol=1e-8)      # central differences ~1e-10
         # and the relabeled velocities move the relabeled chain the same way (linear in dq: exact map)
         Vd = (model.joint_positions(qn + h * dqn) - model.joint_positions(qn - h * dqn)) / (2 * h)
-        np.testing.assert_allclose(Vd, V[::-1] - V[-1], atol=1e-8)
+        np.testing.assert_allclose(Vd, V[::-1] - V[-1], atol=1e-8)      # central differences ~1e-10
 
 
 def test_relabel_wraps_the_tie_into_the_half_open_interval(walkers):
@@ -378,6 +385,7 @@ def test_ground_reaction_static_and_frames(walkers):
     q, dq = np.array([0.2, 2.5]), np.array([-1.0, 0.5])
     fw = C.ground_reaction(cg, q, dq)
     g = 0.1
+    # the same rotation applied in two places: a few roundings
     np.testing.assert_allclose(C.ground_reaction(cg, q, dq, slope=g), C.to_ground_frame(fw, g), rtol=1e-14)
 
 

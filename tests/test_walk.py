@@ -1,0 +1,185 @@
+"""The hybrid simulator: controller plug-ins, the general phase variable, statuses, walking.
+
+Physics checks: energy conservation of a passive swing, the exact linear error
+dynamics of feedback linearization with a general phase (an analytic solution),
+the Python slow path against the compiled controller, the compass gait's limit
+cycle against an independent derivation (tests/compass_gait_reference.py), the
+vectorized ground reaction against the per-state one, and the contact statuses.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from compass_gait_reference import CompassGait
+
+import underwalk as uw
+from underwalk import constraints as C
+from underwalk.control import Passive, PythonController, VirtualConstraintController
+from underwalk.hybrid import PhaseSimulator, Settings
+from underwalk.hybrid.walk import Walker, ground_reaction_along, walk
+from underwalk.model import contact
+from underwalk.sim import Gains, StopRule
+from underwalk.sim.scenario import load_scenario
+from underwalk.walking import walker_from_scenario
+
+CG_STOP = StopRule(strike_distance=0.05, scuff="ignore", hip_min=0.5)
+
+
+@pytest.fixture(scope="module")
+def cg():
+    return uw.robots.compass_gait()
+
+
+@pytest.fixture(scope="module")
+def ctu():
+    return uw.robots.four_link_ctu()
+
+
+def _ref_to_chain(x):
+    """Reference (st, sw, dst, dsw), absolute leg angles -> chain (theta1, theta2) = (st, pi + sw - st)."""
+    st, sw, dst, dsw = x
+    return np.array([st, math.pi + sw - st]), np.array([dst, dsw - dst])
+
+
+def test_passive_swing_conserves_energy(ctu):
+    # no guards, zero torque: K + P is a first integral; rtol = atol = 1e-11 bounds the drift over 0.5 s
+    # to about 1e-8 of the energy scale (RK45 error per unit time ~ tol, no systematic growth over 300 steps)
+    ph = PhaseSimulator(ctu, Passive(ctu), [], Settings(rtol=1e-11, atol=1e-11, max_step=2e-3))
+    q0 = np.array([0.2, 2.9, -0.3, 0.4])
+    dq0 = np.array([1.0, -2.0, 0.5, 1.5])
+    run = ph.run(q0, dq0, 0.5)
+    assert run.status == "time_limit"
+    E = np.array([ctu.total_energy(run.x[:4, j], run.x[4:, j]) for j in range(run.t.size)])
+    scale = abs(ctu.kinetic_energy(q0, dq0)) + abs(ctu.potential_energy(q0))
+    assert np.max(np.abs(E - E[0])) < 1e-8 * scale
+    assert np.all(run.tau == 0.0)
+
+
+def test_general_phase_error_dynamics_are_exactly_linear(ctu):
+    # with theta = c . q (c not a unit vector) the closed loop makes e'' + k2 e' + k1 e = 0 exactly, so the
+    # outputs follow the analytic solution; the bound is the integrator's (rtol 1e-10) times the error scale
+    cset = C.preset("lagrange4")
+    c = np.array([1.0, 0.0, 0.5, 0.0])       # theta = q1 + q3 / 2 (a stance-leg-like angle)
+    omega = 20.0
+    ctrl = VirtualConstraintController(ctu, cset, Gains.poles(omega, 1.0), phase=c)
+    stop = StopRule(foot_strike=False, scuff="ignore", q1_reverse=False)
+    from underwalk.hybrid import stop_guards
+
+    ph = PhaseSimulator(ctu, ctrl, stop_guards(ctu, stop), Settings(rtol=1e-10, atol=1e-10))
+    q0 = np.array([-0.12, 3.56, -0.18, 0.22])
+    dq0 = np.array([1.5, -7.9, 4.9, 4.9])
+    run = ph.run(q0, dq0, 0.08)
+    assert run.status == "time_limit"
+    th0 = c @ q0
+    phi, dphi, _ = cset.evaluate(th0)
+    e0 = q0[[1, 2, 3]] - phi
+    de0 = dq0[[1, 2, 3]] - dphi * (c @ dq0)
+    t = run.t
+    # critically damped: e = (e0 + (de0 + omega e0) t) exp(-omega t)
+    expect = (e0[:, None] + (de0 + omega * e0)[:, None] * t) * np.exp(-omega * t)
+    assert np.max(np.abs(run.error - expect)) < 1e-7 * max(1.0, np.abs(e0).max(), np.abs(de0).max() / omega)
+    # and the controller called outside the simulator gives the simulator's torques
+    j = t.size // 2
+    assert np.array_equal(ctrl(t[j], run.x[:4, j], run.x[4:, j]), run.tau[:, j])
+
+
+def test_python_controller_matches_compiled(ctu):
+    # the slow path (a Python callable) drives the same integrator: the same trajectory to round-off
+    # propagated over one step (1e-9 rad, far above 1e-15 per evaluation, far below any physical effect)
+    cset = C.preset("lagrange4")
+    ctrl = VirtualConstraintController(ctu, cset, Gains.poles(60.0))
+    py = PythonController(ctu, lambda t, q, dq: ctrl(t, q, dq), name="wrapped")
+    stop = StopRule()
+    from underwalk.hybrid import stop_guards
+
+    q0 = np.array([-0.1213, 3.5612, -0.1812, 0.2188])
+    dq0 = np.array([1.5, -7.9128, 4.8934, 4.8934])
+    a = PhaseSimulator(ctu, ctrl, stop_guards(ctu, stop)).run(q0, dq0, 0.25)
+    b = PhaseSimulator(ctu, py, stop_guards(ctu, stop)).run(q0, dq0, 0.25)
+    assert a.status == b.status == "foot_strike"
+    assert abs(a.t[-1] - b.t[-1]) < 1e-9
+    assert np.max(np.abs(a.x[:, -1] - b.x[:, -1])) < 1e-7
+
+
+def test_compass_gait_limit_cycle_matches_reference(cg):
+    # the passive compass gait from the textbook start converges to the period-1 gait of an independent
+    # derivation (Goswami's closed-form model and impact map, scipy). Both integrate at tight tolerances;
+    # 1e-6 covers the two integrators' errors and the remaining transient after 60 steps (contraction ~0.5/step)
+    ref = CompassGait()
+    xs, info = ref.fixed_point()
+    q_ref, dq_ref = _ref_to_chain(xs)
+    slope = ref.slope
+    settings = Settings(rtol=1e-11, atol=1e-11, max_step=1e-2)
+    w = walk(cg, Passive(cg), np.array([0.0, math.pi]), np.array([0.4, -2.4]), stop=CG_STOP, steps=60,
+             settings=settings, slope=slope, mu=1.0)
+    assert w.status == "completed", w.message
+    last = w.steps[-1]
+    assert np.allclose(last.post_impact_q, q_ref, atol=1e-6)
+    assert np.allclose(last.post_impact_dq, dq_ref, atol=1e-6)
+    # the stance foot advances down the slope by one step length per step
+    sf = w.stance_foot[:, w.step == 59][:, 0] - w.stance_foot[:, w.step == 58][:, 0]
+    assert abs(math.hypot(*sf) - last.step_length) < 1e-9 * 10
+    assert abs(math.atan2(-sf[1], sf[0]) - slope) < 1e-9
+    # impacts lose energy; the slope gives it back each step (periodic orbit)
+    assert all(s.impact_loss > 0 for s in w.steps)
+
+
+def test_ground_reaction_along_matches_per_state(ctu):
+    rng = np.random.default_rng(3)
+    q = rng.uniform(-0.5, 0.5, (4, 7)) + np.array([[0.0], [math.pi], [0.0], [0.0]])
+    dq = rng.normal(0, 2, (4, 7))
+    tau = rng.normal(0, 5, (3, 7))
+    ddq = np.stack([ctu.forward_dynamics(q[:, j], dq[:, j], tau[:, j]) for j in range(7)], axis=1)
+    F = ground_reaction_along(ctu, q, dq, ddq, slope=0.1)
+    for j in range(7):
+        ref = contact.ground_reaction(ctu, q[:, j], dq[:, j], tau[:, j], slope=0.1)
+        # the same Newton-Euler sum in another order: round-off of the 100 N scale
+        assert np.allclose(F[:, j], ref, rtol=1e-12, atol=1e-10)
+
+
+def test_contact_statuses(cg):
+    start = (np.array([0.0, math.pi]), np.array([0.4, -2.4]))
+    # a tiny friction coefficient: the stance foot slips at once (the passive gait needs |Ft/Fn| ~ 0.05-0.2)
+    w = walk(cg, Passive(cg), *start, stop=CG_STOP, steps=3, slope=0.0525, mu=1e-3)
+    assert w.status == "slip" and "friction ratio" in w.message
+    # friction enough for stance but not for the impact: the impulse ratio of this gait is ~0.2-0.4
+    w = walk(cg, Passive(cg), *start, stop=CG_STOP, steps=3, slope=0.0525, mu=0.15, check_stance=False)
+    assert w.status == "impact_slip"
+    assert w.steps_completed == 0
+
+
+def test_walk_bounds_and_messages(cg):
+    with pytest.raises(uw.ParameterError, match="steps"):
+        walk(cg, Passive(cg), [0.0, math.pi], [0.4, -2.4], stop=CG_STOP, steps=0)
+    with pytest.raises(uw.ParameterError, match="foot_strike"):
+        Walker(cg, Passive(cg), StopRule(foot_strike=False))
+    with pytest.raises(uw.ParameterError, match="symmetric"):
+        Walker(uw.robots.acrobot(), Passive(uw.robots.acrobot()), CG_STOP)
+
+
+def test_tiny_time_limit_and_overflow_statuses(ctu, monkeypatch):
+    cset = C.preset("lagrange4")
+    from underwalk.sim import simulate_step
+
+    q0 = np.array([-0.1213, 3.5612, -0.1812, 0.2188])
+    dq0 = np.array([1.5, -7.9128, 4.8934, 4.8934])
+    r = simulate_step(ctu, cset, q0, dq0, Gains.thesis(100.0), t_max=1e-300)
+    assert r.status == "time_limit"
+    monkeypatch.setenv("UNDERWALK_MAX_GAIN", "1e308")     # past the bound on purpose: an overflow inside the step
+    r = simulate_step(ctu, cset, q0, dq0, Gains.thesis(1e300))
+    assert r.status == "diverged", r.message
+    assert "singular" not in r.message
+
+
+def test_walk_scenario_compass_gait_and_thesis():
+    setup = walker_from_scenario(load_scenario("compass-gait"), steps=5)
+    res = setup.run()
+    assert res.status == "completed" and res.steps_completed == 5
+    d = res.summary()
+    assert len(d["steps"]) == 5 and d["steps"][0]["post_impact_q"] is not None
+    # a thesis gait: it ends with a named status and a message, whatever it is
+    res = walker_from_scenario(load_scenario("thesis-lagrange4"), steps=3).run()
+    assert res.status in uw.sim.STATUSES and res.message

@@ -256,3 +256,52 @@ def test_compass_gait_period_doubles_with_the_slope(gait):
     d = json.loads(json.dumps(b.as_dict()))
     assert d["period"] == [1, 2]
     assert len(b.plot().axes) >= 2
+
+
+# --------------------------------------------------------------------------- underwalk's hybrid walk against the reference
+
+
+def to_robot(x):
+    """Reference (st, sw, dst, dsw) -> underwalk chain coordinates (theta1 = st, theta2 = pi + sw - st)."""
+    st, sw, dst, dsw = x
+    return np.array([st, np.pi + sw - st, dst, dsw - dst])
+
+
+@pytest.fixture(scope="module")
+def underwalk_gait():
+    from underwalk.analysis import foot_height_section, walker_step_map
+    from underwalk.control import Passive
+    from underwalk.hybrid import Settings
+    from underwalk.hybrid.walk import Walker
+    from underwalk.robots import compass_gait
+    from underwalk.sim.simulate import StopRule
+
+    model = compass_gait()
+    # tolerances as the reference's, so that the two maps agree to ~1e-10
+    wk = Walker(model, Passive(model), StopRule(strike_distance=0.05, scuff="ignore", hip_min=0.5),
+                Settings(rtol=1e-11, atol=1e-11, max_step=0.01), slope=REF.slope, mu=1.0, t_max=2.0)
+    step = walker_step_map(wk)
+    # the textbook start has the legs together (on the foot-height section's degenerate branch):
+    # the default presteps = 1 turns it into a post-impact state first
+    return fixed_point(step, to_robot(START), foot_height_section(model, REF.slope), rel_noise=1e-11), step
+
+
+def test_underwalk_compass_gait_fixed_point_matches_the_reference(gait, underwalk_gait):
+    fp, step = underwalk_gait
+    assert fp.status == "converged", fp.message
+    # the same ODE and impact integrated by two codes at ~1e-11: measured 3e-11 apart; allow 1e-9
+    assert np.max(np.abs(fp.x - to_robot(gait.x))) <= 1e-9
+    xn, status, _ = step(fp.x)
+    assert status == "ok" and np.max(np.abs(xn - fp.x)) <= 1e-10
+    assert fp.period == pytest.approx(gait.period, abs=1e-9)
+    assert fp.step_length == pytest.approx(gait.step_length, abs=1e-9)
+
+
+def test_underwalk_compass_gait_multipliers_match_variational(underwalk_gait, reference_jacobian):
+    fp, _ = underwalk_gait
+    # multipliers are invariant under the coordinate change; Richardson central differences at
+    # rel_noise 1e-11 (h ~ 2e-4): ~1e-8 measured, 1e-6 allowed (as for the reference's own map)
+    mu = np.sort_complex(fp.multipliers)
+    mu_ref = np.sort_complex(np.linalg.eigvals(reference_jacobian))
+    assert np.max(np.abs(mu - mu_ref)) <= 1e-6
+    assert fp.stable is True

@@ -553,7 +553,8 @@ def _num(v):
 
 
 def fixed_point(step: StepMap, x0, section: Section, *, tol: float = 1e-10, max_iter: int = 30,
-                max_move: float = 0.5, h=None, rel_noise: float = 1e-10, with_jacobian: bool = True) -> FixedPoint:
+                max_move: float = 0.5, h=None, rel_noise: float = 1e-10, with_jacobian: bool = True,
+                presteps: int = 1) -> FixedPoint:
     r"""Period-one gait by damped Newton on the section coordinates.
 
     Solves ``F(y) = y_+(y) - y = 0``, ``y`` the section coordinates
@@ -567,8 +568,14 @@ def fixed_point(step: StepMap, x0, section: Section, *, tol: float = 1e-10, max_
     ----------
     step : StepMap
     x0 : array_like (2n,)
-        Start. A state off the section (``|g(x0)| > 1e-9``) is first mapped
-        onto it by one step.
+        Start: any state from which the walker reaches a strike.
+    presteps : int
+        Steps taken from ``x0`` before Newton (default 1), so that the
+        iteration starts from a genuine post-impact state. With 0, ``x0``
+        must be post-impact; one off the section (``|g(x0)| > 1e-9``) is still
+        mapped onto it by one step. Why the default: a section such as the
+        swing-foot height also vanishes on states that are not post-impact
+        (the compass gait's legs together at mid-stance, the textbook's start).
     section : Section
     tol : float
         Convergence: ``max |F| <= tol`` [units of the state: rad, rad/s].
@@ -597,17 +604,19 @@ def fixed_point(step: StepMap, x0, section: Section, *, tol: float = 1e-10, max_
     if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
         raise ParameterError(f"max_iter = {max_iter!r}: must be an int >= 1")
     x = _state(x0, "x0")
+    if isinstance(presteps, bool) or not isinstance(presteps, int) or not 0 <= presteps <= 10_000:
+        raise ParameterError(f"presteps = {presteps!r}: an int in 0..10000")
     evals = 0
     free_default = tuple(range(1, x.size))
 
     def failed(status, msg, x, hist=(), it=0, free=free_default, elim=0):
         return FixedPoint(x, status, msg, it, float("nan"), tuple(hist), evals, free, elim)
 
-    if abs(section.value(x)) > 1e-9:
+    for k in range(max(presteps, 1 if abs(section.value(x)) > 1e-9 else 0)):
         xn, st, _ = call_step(step, x)
         evals += 1
         if st != "ok":
-            return failed("step_failed", f"x0 is off the section and its first step ends with status {st!r}", x)
+            return failed("step_failed", f"step {k + 1} from x0 (before Newton) ends with status {st!r}", x)
         x = xn
     chart = section.chart(x)
     x, st = chart.lift(chart.reduce(x), x)

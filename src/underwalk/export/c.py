@@ -50,7 +50,7 @@ RETURN_CODES = (
     ("UW_ERR_NONFINITE", -1, "an entry of q or dq is NaN or infinite; tau set to zero"),
     ("UW_ERR_OUT_OF_RANGE", -2, "theta = c.q is outside the constraints' domain widened by the margin;"
                                 " tau set to zero"),
-    ("UW_ERR_SINGULAR", -3, "|den| < singular_tol * D_uu: the constraints cannot be enforced at this"
+    ("UW_ERR_SINGULAR", -3, "abs(den) < singular_tol * D_uu: the constraints cannot be enforced at this"
                             " state (thesis 4.1.1); tau set to zero"),
     ("UW_ERR_OVERFLOW", -4, "a torque came out non-finite (finite but huge inputs); tau set to zero"),
 )
@@ -575,10 +575,10 @@ from libm.
 
 * Robot: @ROBOT@
 * Constraints: @CONSTRAINTS@ (@K@ constraints, piecewise polynomials)
-* Gains (e'' + k2 e' + k1 e = 0, thesis 4.3): k1 = @K1@, k2 = @K2@
+* Gains (e'' + k2 e' + k1 e = 0, thesis 4.3): k1 = @K1LIST@, k2 = @K2LIST@
 * Phase variable: theta = @THETA@ [rad]; designed domain [@LO@, @HI@] rad;
   `uw_control` accepts theta in [@TLO@, @THI@] (margin @MARGIN@ rad)
-* Singularity test: |den| < @TOL@ * D_uu
+* Singularity test: abs(den) < @TOLREPR@ * D_uu
 * Saturation: @SAT@
 
 ## Files
@@ -708,7 +708,8 @@ def export_c(model, constraints, gains, out_dir, *, phase=None, max_torque=None,
         "@IDX@": "{" + ", ".join(map(str, idx)) + "}", "@C@": _array(np.array(c)), "@K1@": _array(np.array(k1)),
         "@K2@": _array(np.array(k2)), "@LIMITS@": limits, "@NBR@": "{" + ", ".join(str(int(v)) for v in nbr) + "}",
         "@BREAKS@": _array(br), "@COEFS@": _array(cf), "@PARAMS@": params, "@MODEL@": func,
-        "@SATDECL@": satdecl, "@RANGE@": rng, "@TOL@": _lit(singular_tol), "@SATURATE@": saturate,
+        "@SATDECL@": satdecl, "@RANGE@": rng, "@TOL@": _lit(singular_tol), "@TOLREPR@": repr(singular_tol),
+        "@K1LIST@": repr(list(k1)), "@K2LIST@": repr(list(k2)), "@SATURATE@": saturate,
         "@CODES@": codes, "@K@": str(k),
         "@RETURNS@": "UW_OK" if lim is None else "UW_OK, UW_SATURATED",
         "@SAT@": "none" if lim is None else "|tau_i| <= " + ", ".join(f"{v:g}" for v in lim) + " N m",

@@ -232,8 +232,10 @@ class RestrictedMap:
             zp0 = self.delta ** 2 * self.z_star
             for s in np.linspace(0.5, 1.5, n_curves):
                 zc = self._z_along(s * zp0)
-                ok = zc > 0
-                ax2.plot(self.theta[ok], sgn * np.sqrt(2 * zc[ok]), color="0.7", lw=0.8)
+                # a start that stalls (z <= 0 on the way) ends where z reaches 0
+                stop = np.flatnonzero(zc <= 0)
+                k = stop[0] if stop.size else zc.size
+                ax2.plot(self.theta[:k], sgn * np.sqrt(2 * zc[:k]), color="0.7", lw=0.8)
         ok = np.isfinite(self.z_orbit) & (self.z_orbit > 0)
         ax2.plot(self.theta[ok], sgn * np.sqrt(2 * self.z_orbit[ok]), color="C0", lw=2, label="periodic orbit")
         if self.dtheta_plus is not None:

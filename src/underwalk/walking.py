@@ -87,3 +87,40 @@ def walk_scenario(sc, **overrides):
     steps = overrides.pop("steps", None)
     setup = walker_from_scenario(sc, steps=steps, **overrides)
     return setup.run()
+
+
+def find_gait(sc, *, tol: float = 1e-10, max_iter: int = 30, slope: float | None = None, mu: float | None = None,
+              dq1: float | None = None, gain: float | None = None):
+    """The period-one gait of scenario ``sc``: Newton on the post-impact section from the scenario's start.
+
+    Returns an :class:`underwalk.analysis.FixedPoint` (fixed point in the robot's
+    coordinates, multipliers, stability, period, step length, speed).
+    """
+    from .analysis import fixed_point, foot_height_section, walker_step_map
+
+    setup = walker_from_scenario(sc, steps=1, slope=slope, mu=mu, dq1=dq1, gain=gain)
+    w = setup.walker
+    x0 = np.concatenate([setup.q0, setup.dq0])
+    return fixed_point(walker_step_map(w), x0, foot_height_section(w.plant, w.slope), tol=tol, max_iter=max_iter)
+
+
+#: parameters ``underwalk bifurcation`` can sweep, and what they override
+BIFURCATION_PARAMS = ("slope", "mu", "dq1", "gain")
+
+
+def bifurcation_scenario(sc, param: str, values, *, transient: int = 60, record: int = 16):
+    """Sweep ``param`` (one of :data:`BIFURCATION_PARAMS`) over ``values`` and record the attractor."""
+    from .analysis import bifurcation, walker_step_map
+
+    if param not in BIFURCATION_PARAMS:
+        raise ConfigError(f"--param {param!r}: choose one of {', '.join(BIFURCATION_PARAMS)}")
+    base = walker_from_scenario(sc, steps=1)
+    x0 = np.concatenate([base.q0, base.dq0])
+
+    def make(p):
+        return walker_step_map(walker_from_scenario(sc, steps=1, **{param: float(p)}).walker)
+
+    n = base.walker.plant.n
+    return bifurcation(make, values, x0, transient=transient, record=record, param_name=f"{param}",
+                       observable_name=f"{base.walker.plant.coords.names[0]} after impact [rad]",
+                       observe=lambda x: float(x[0]) if x.size == 2 * n else math.nan)

@@ -22,6 +22,7 @@ __all__ = ["main", "entry", "build_parser", "COMMANDS"]
 #: Modules under ``underwalk.cli`` that register further commands (one per line, in help order).
 COMMANDS: list[str] = [
     "walk",
+    "gait",
     "export",
 ]
 
@@ -271,15 +272,16 @@ def _sweep(args) -> int:
 
 
 def _cache(args) -> int:
-    from ..model.codegen import cache_dir, cache_entries, clear_cache
+    from ..model.codegen import cache_dir, cache_report, clear_cache
 
     if args.action == "clear":
-        print(f"removed {clear_cache()} files from {cache_dir()}")
+        d = cache_dir()
+        if d.exists() and not d.is_dir():
+            print(f"{d} is not a directory (a file): nothing removed", file=sys.stderr)
+            return 2
+        print(f"removed {clear_cache()} files from {d}")
     else:
-        entries = cache_entries()
-        print(f"{cache_dir()}: {len(entries)} generated modules")
-        for p in entries:
-            print(f"  {p.name}  {p.stat().st_size / 1024:.0f} kB")
+        print(cache_report())
     return 0
 
 

@@ -1,0 +1,60 @@
+"""``underwalk walk``, ``underwalk gait`` and ``underwalk bifurcation`` through main(argv)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+
+from underwalk.cli.main import main
+
+
+def _json(capsys):
+    out = capsys.readouterr().out.strip().splitlines()
+    return json.loads(out[-1])
+
+
+def test_walk_json_and_files(tmp_path, capsys):
+    assert main(["walk", "compass-gait", "--steps", "4", "--json", "--out", str(tmp_path), "--no-figures"]) == 0
+    d = _json(capsys)
+    assert d["status"] == "completed" and d["steps_completed"] == 4
+    for s in d["steps"]:
+        assert {"t_end", "step_length", "post_impact_q", "post_impact_dq"} <= set(s)
+        assert s["step_length"] > 0.3          # the passive gait's steps are ~0.54 m long
+    z = np.load(tmp_path / "trajectory.npz")
+    for key in ("t", "q", "dq", "tau", "step", "stance_foot"):
+        assert key in z
+    n = z["t"].size
+    assert z["q"].shape == (2, n) and z["tau"].shape == (1, n) and z["stance_foot"].shape == (2, n)
+    assert np.all(np.diff(z["t"]) >= 0) and set(np.unique(z["step"])) == {0, 1, 2, 3}
+    # the stance foot moves down the slope, one step length at a time
+    xs = [z["stance_foot"][0, z["step"] == k][0] for k in range(4)]
+    assert np.allclose(np.diff(xs), [d["steps"][k]["step_length"] * math.cos(0.0525) for k in range(3)], rtol=1e-9)
+    rows = (tmp_path / "steps.csv").read_text().splitlines()
+    assert len(rows) == 5 and rows[0].startswith("index,status")
+    assert json.loads((tmp_path / "summary.json").read_text())["steps_completed"] == 4
+
+
+def test_walk_bad_flag_is_one_message(capsys):
+    assert main(["walk", "compass-gait", "--steps", "0"]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--steps" in err[0] and "Traceback" not in err[0]
+
+
+def test_gait_json(capsys, tmp_path):
+    assert main(["gait", "compass-gait", "--json", "--out", str(tmp_path)]) == 0
+    d = _json(capsys)
+    assert d["status"] == "converged" and d["stable"] is True
+    assert len(d["fixed_point"]["q"]) == 2 and len(d["fixed_point"]["dq"]) == 2
+    assert all(len(m) == 2 for m in d["multipliers"])
+    assert d["period"] > 0 and d["speed"] > 0 and d["step_length"] > 0
+    assert (tmp_path / "fixed_point.json").exists() and (tmp_path / "multipliers.png").exists()
+
+
+def test_bifurcation_files(tmp_path, capsys):
+    assert main(["bifurcation", "compass-gait", "--param", "slope", "--range", "0.05:0.06:0.01",
+                 "--transient", "5", "--record", "3", "--out", str(tmp_path)]) == 0
+    d = json.loads((tmp_path / "bifurcation.json").read_text())
+    assert d["params"] == [0.05, 0.06] and len(d["values"]) == 2 and len(d["values"][0]) == 3
+    assert (tmp_path / "bifurcation.png").exists()

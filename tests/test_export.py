@@ -503,6 +503,10 @@ def test_bad_input_is_named(tmp_path):
     g = Gains.thesis(100.0)
     with pytest.raises(ParameterError, match=r"phase\[0\] = 0"):
         export_c(model, cs, g, tmp_path, phase=[0.0, 1.0, 0.0, 0.0])
+    with pytest.raises(ParameterError, match="phase = 2: a single coordinate"):
+        export_c(model, cs, g, tmp_path, phase=2)
+    assert export_c(model, cs, g, tmp_path / "int", phase=0).phase == (1.0, 0.0, 0.0, 0.0)
+    shutil.rmtree(tmp_path / "int")
     with pytest.raises(ShapeError, match="phase must have 4 entries"):
         export_c(model, cs, g, tmp_path, phase=[1.0, 0.0])
     with pytest.raises(ParameterError, match=r"phase\[1\] = nan"):

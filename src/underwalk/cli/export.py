@@ -77,6 +77,7 @@ def _run(args) -> int:
 
 
 def register(sub) -> None:
+    """Add the ``export`` subcommand to ``sub`` (the subparsers of :func:`underwalk.cli.main.build_parser`)."""
     p = sub.add_parser("export", help="write a scenario's controller as plain C99 (uw_control, main.c, Makefile)",
                        description="Write the virtual-constraint controller of a scenario (thesis 4.3-4.9: the"
                        " model's D and C dq + G, the constraints with their derivatives, the feedback law,"

@@ -157,6 +157,11 @@ def _check_inputs(model, constraints, gains, phase, max_torque, margin, singular
             if v < 0:
                 raise ParameterError(f"{name}[{i}] = {v!r}: must be >= 0")
     u = constraints.phase_index
+    if isinstance(phase, (int, np.integer)) and not isinstance(phase, bool):
+        if int(phase) != u:
+            raise ParameterError(f"phase = {phase!r}: a single coordinate as phase must be the unactuated one,"
+                                 f" {u} ({model.coords.names[u]}); give weights c for theta = c . q otherwise")
+        phase = None
     if phase is None:
         c = tuple(1.0 if j == u else 0.0 for j in range(n))
     else:
@@ -634,9 +639,10 @@ def export_c(model, constraints, gains, out_dir, *, phase=None, max_torque=None,
         :meth:`underwalk.sim.simulate.Gains.resized`).
     out_dir : str or Path
         Folder to write (created; the five generated files are overwritten).
-    phase : array_like, shape (n,), optional
+    phase : array_like, shape (n,), or int, optional
         ``c`` of the phase ``theta = c . q``; default ``e_u`` (the unactuated
-        coordinate, the thesis's ``q1``). ``c_u`` must be nonzero.
+        coordinate, the thesis's ``q1``; an int must name it). ``c_u`` must be
+        nonzero.
     max_torque : float or array_like, shape (k,), optional
         Torque limit per actuated joint [N m]; torques are clipped to
         ``[-max_torque, max_torque]`` and ``uw_control`` returns ``UW_SATURATED``.

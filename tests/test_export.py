@@ -543,7 +543,9 @@ def test_cli_export(tmp_path, capsys):
                                                             "main.c", "Makefile", "README.md"])
     assert "static const double uw_tau_max[UW_K] = {5.0, 5.0, 5.0};" in (out / "underwalk_controller.c").read_text()
     assert main(["export", "thesis-embedding", "--out", str(tmp_path / "e")]) == 2
-    assert "embedding controller has none" in capsys.readouterr().err
+    assert "Acrobot-embedding controller has no C export" in capsys.readouterr().err
+    assert main(["export", "compass-gait", "--out", str(tmp_path / "g")]) == 2
+    assert "'passive' has no virtual-constraint controller" in capsys.readouterr().err
     assert main(["export", "thesis-acrobot", "--out", str(tmp_path / "p"), "--phase", "1,0.5"]) == 2
     assert "phase must have 4 entries" in capsys.readouterr().err
     assert main(["export", "thesis-acrobot", "--out", str(tmp_path / "t"), "--max-torque", "1,x"]) == 2

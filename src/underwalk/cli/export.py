@@ -35,9 +35,12 @@ def _run(args) -> int:
     from ..sim.scenario import gains_from, load_scenario
 
     sc = load_scenario(args.scenario)
+    if sc.method == "embedding":
+        raise ConfigError(f"{sc.source}: scenario.method = 'embedding': the Acrobot-embedding controller has no C"
+                          " export; only the virtual-constraint controller (thesis 4.3-4.9) has (docs/export.md)")
     if sc.method != "three-constraints":
-        raise ConfigError(f"{sc.source}: scenario.method = {sc.method!r}: only the virtual-constraint controller"
-                          " (thesis 4.3-4.9) has a C export; the Acrobot-embedding controller has none (docs/export.md)")
+        raise ConfigError(f"{sc.source}: scenario.method = {sc.method!r} has no virtual-constraint controller to"
+                          " export (only method = 'three-constraints' does)")
     model, cs = sc.robot(), sc.constraints()
     gains = gains_from(sc.data.get("control", {}), cs.k, args.gain)
     phase = None if args.phase is None else _numbers(args.phase, "--phase")

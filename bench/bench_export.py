@@ -226,7 +226,7 @@ def main(argv=None):
         "machine": {"platform": platform.platform(), "python": platform.python_version(), "cpus": os.cpu_count(),
                     "cc": subprocess.run([cc, "--version"], capture_output=True, text=True).stdout.split("\n")[0]},
         "scenario": "thesis-lagrange4 (gain 100)", "states": args.states, "passes": args.passes,
-        "repeat": args.repeat, "compile": cmd, "c_ns_repeats": c_all, "rows": rows,
+        "repeat": args.repeat, "compile": cmd, "c_ns_repeats": c_all, "c_ns_min": min(c_all), "rows": rows,
         "budget_ns": BUDGET_NS, "budget_fraction": c_ns / BUDGET_NS, "pass": c_ns < BUDGET_NS,
     }
     if args.json:
@@ -239,6 +239,7 @@ def main(argv=None):
     for r in rows:
         print(f"{r['what']:64s} {r['ns_per_call']:10.1f} {r['vs_C']:7.1f}x")
     verdict = "PASS" if result["pass"] else "MISS"
+    print(f"C repeats: {', '.join(f'{v:.0f}' for v in c_all)} ns (min {min(c_all):.0f}; a loaded machine spreads them)")
     print(f"1 ms budget: {verdict} (uw_control takes {c_ns:.0f} ns = {100 * c_ns / BUDGET_NS:.3f} % of it)")
     return 0
 

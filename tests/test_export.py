@@ -487,8 +487,7 @@ def test_export_is_deterministic_and_documented(tmp_path):
     header = (tmp_path / "a" / "underwalk_controller.h").read_text()
     assert "int uw_control(const double *q, const double *dq, double *tau);" in header
     for name, value, _ in RETURN_CODES:
-        if name != "UW_SATURATED":
-            assert f"#define {name} {value if value >= 0 else f'({value})'}" in header
+        assert f"#define {name} {value if value >= 0 else f'({value})'}" in header
     readme = (tmp_path / "a" / "README.md").read_text()
     assert "q1, q2, q3, q4" in readme and "cc -std=c99" in readme
     assert (a.n_q, a.n_tau, a.actuated) == (4, 3, (1, 2, 3))

@@ -46,7 +46,7 @@ __all__ = ["export_c", "CExport", "RETURN_CODES"]
 RETURN_CODES = (
     ("UW_OK", 0, "tau holds the controller torques"),
     ("UW_SATURATED", 1, "tau is valid but at least one torque was clipped to +-max_torque"
-                        " (only when exported with max_torque)"),
+                        " (only returned when exported with max_torque)"),
     ("UW_ERR_NONFINITE", -1, "an entry of q or dq is NaN or infinite; tau set to zero"),
     ("UW_ERR_OUT_OF_RANGE", -2, "theta = c.q is outside the constraints' domain widened by the margin;"
                                 " tau set to zero"),
@@ -683,8 +683,7 @@ def export_c(model, constraints, gains, out_dir, *, phase=None, max_torque=None,
     theta_txt = _theta_text(c, names)
     func, params = _model_function(model)
 
-    codes = "\n".join(f"#define {nm} {val if val >= 0 else f'({val})'}  /* {text} */" for nm, val, text in RETURN_CODES
-                      if lim is not None or nm != "UW_SATURATED")
+    codes = "\n".join(f"#define {nm} {val if val >= 0 else f'({val})'}  /* {text} */" for nm, val, text in RETURN_CODES)
     range_lines = []
     if math.isfinite(tlo):
         range_lines.append(f"theta < {_lit(tlo)}")
@@ -719,8 +718,7 @@ def export_c(model, constraints, gains, out_dir, *, phase=None, max_torque=None,
         "@CODES@": codes, "@K@": str(k),
         "@RETURNS@": "UW_OK" if lim is None else "UW_OK, UW_SATURATED",
         "@SAT@": "none" if lim is None else "|tau_i| <= " + ", ".join(f"{v:g}" for v in lim) + " N m",
-        "@CODETABLE@": "\n".join(f"| `{nm}` | {val} | {text} |" for nm, val, text in RETURN_CODES
-                                 if lim is not None or nm != "UW_SATURATED"),
+        "@CODETABLE@": "\n".join(f"| `{nm}` | {val} | {text} |" for nm, val, text in RETURN_CODES),
     }
     theta_mid = 0.5 * (lo + hi) if math.isfinite(lo + hi) else 0.0
     q_mid = np.array(constraints.posture(theta_mid), dtype=float)

@@ -594,7 +594,8 @@ def fixed_point(step: StepMap, x0, section: Section, *, tol: float = 1e-10, max_
     FixedPoint
         ``status``: ``"converged"``; ``"max_iter"``; ``"step_failed"`` (the
         map fails at the iterate, or at every damped trial); ``"singular"``
-        (``J - I`` numerically singular: a multiplier at 1, e.g. a
+        (the smallest singular value of ``J - I`` below ``10 rel_noise^(2/3) max(1, max|J|)``,
+        the accuracy of the difference Jacobian: a multiplier at 1, e.g. a
         neutral direction); ``"stalled"`` (no decrease of ``|F|`` along the
         Newton direction, e.g. at the noise floor of the map above ``tol``).
     """
@@ -644,9 +645,12 @@ def fixed_point(step: StepMap, x0, section: Section, *, tol: float = 1e-10, max_
             status, msg = "step_failed", f"a difference step near the iterate ends with status {st!r}"
             break
         A = J - np.eye(y.size)
-        if np.linalg.cond(A) > 1e12:
-            status, msg = "singular", (f"J - I is singular (cond {np.linalg.cond(A):.2e}): a multiplier at 1, "
-                                       "the map has no isolated fixed point here")
+        sv = np.linalg.svd(A, compute_uv=False)
+        # a difference Jacobian is good to ~ rel_noise^(2/3) (see jacobian): below 10x that,
+        # J - I cannot be told from singular
+        if not sv[-1] > 10.0 * rel_noise ** (2 / 3) * max(1.0, float(np.max(np.abs(J)))):
+            status, msg = "singular", (f"J - I is singular to the accuracy of the difference Jacobian (smallest "
+                                       f"singular value {sv[-1]:.2e}): a multiplier at 1, no isolated fixed point here")
             break
         d = np.linalg.solve(A, -r)
         big = float(np.max(np.abs(d)))

@@ -62,6 +62,8 @@ def test_cache_command(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("UNDERWALK_CACHE_DIR", str(tmp_path))
     (tmp_path / "underwalk_gen_0000.py").write_text("# stale\n")
     assert main(["cache", "info"]) == 0
-    assert "1 generated modules" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "1 generated modules" in out
+    assert "DAMAGED: no content hash" in out          # not written by the generator: reported, not trusted
     assert main(["cache", "clear"]) == 0
     assert not list(tmp_path.glob("underwalk_*.py"))

@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import json
+import os
+import shutil
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pinocchio_reference as pin_ref  # noqa: E402  (test helper beside the tests; needs pinocchio)
@@ -11,6 +17,7 @@ import sympy as sp
 from scipy.integrate import solve_ivp
 
 import underwalk as uw
+from underwalk.cli.main import main
 from underwalk.errors import ConfigError, ParameterError
 from underwalk.model import codegen
 from underwalk.model.chain import Coordinates
@@ -169,7 +176,8 @@ def test_module_that_fails_to_compile_is_never_cached(monkeypatch, tmp_path, bre
         return "import underwalk_no_such_module_xyz\n" + text
 
     monkeypatch.setattr(codegen, "generate_source", broken)
-    order, act = (1, 0), (True, False)              # a structure no other test uses
+    # a structure no other test uses, one per case (a loaded module stays imported in this process)
+    order, act = (1, 0), {"recursion": (True, False), "syntax": (False, False), "import": (True, True)}[breakage]
     with pytest.raises(codegen.CodegenError, match="does not compile or import.*not cached"):
         codegen.load_kernels(order, act)
     assert not list(cache.glob("underwalk_gen_*.py"))
@@ -177,3 +185,132 @@ def test_module_that_fails_to_compile_is_never_cached(monkeypatch, tmp_path, bre
     monkeypatch.setattr(codegen, "generate_source", real)
     module, path, generated = codegen.load_kernels(order, act)
     assert generated and path.exists() and module.N == 2
+
+
+# ----------------------------------------------------------------------------- damaged and read-only caches
+
+PROBE = """
+import json, sys
+import numpy as np
+import underwalk as uw
+m = uw.planar_chain([0.5, 0.4, 0.3], [1.0, 0.8, 0.5], [0.25, 0.2, 0.1], [0.02, 0.01, 0.005])
+a = m.forward_dynamics(np.array([0.3, -0.2, 0.5]), np.array([1.0, -0.5, 0.2]), np.array([0.1, -0.1]))
+print(json.dumps({"generated": m.generated, "a": a.tolist(), "path": str(m.kernel_path)}))
+"""
+
+
+def _run(cache, **env_extra):
+    env = {k: v for k, v in os.environ.items() if k != "UNDERWALK_CACHE_READONLY"}
+    env.update(UNDERWALK_CACHE_DIR=str(cache), **env_extra)
+    res = subprocess.run([sys.executable, "-c", PROBE], env=env, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    warnings = [ln for ln in res.stderr.splitlines() if ln.startswith("underwalk:")]
+    assert "Traceback" not in res.stderr, res.stderr
+    return out, warnings
+
+
+def _snapshot(d: Path):
+    return sorted((str(p.relative_to(d)), p.stat().st_size, p.stat().st_mtime_ns) for p in d.rglob("*"))
+
+
+def _truncate(path: Path, keep: float = 0.4):
+    data = path.read_bytes()
+    path.write_bytes(data[: int(len(data) * keep)])
+
+
+@pytest.fixture(scope="module")
+def built_cache(tmp_path_factory):
+    """A complete cache for the probe chain, and the probe's reference result."""
+    d = tmp_path_factory.mktemp("cache")
+    first, warns = _run(d)
+    assert first["generated"] and not warns
+    return d, first["a"]
+
+
+def _copy_cache(src: Path, dst: Path) -> Path:
+    shutil.copytree(src, dst, copy_function=shutil.copy2)    # keep mtimes: numba's staleness stamps
+    return dst
+
+
+def test_truncated_generated_module_is_regenerated_with_one_warning(built_cache, tmp_path):
+    src, ref = built_cache
+    d = _copy_cache(src, tmp_path / "c")
+    (module,) = d.glob("underwalk_gen_*.py")
+    _truncate(module)
+    out, warns = _run(d)
+    assert out["a"] == ref and out["generated"]
+    assert len(warns) == 1 and "was damaged" in warns[0] and module.name in warns[0], warns
+    out, warns = _run(d)                          # repaired: quiet, from the cache
+    assert out["a"] == ref and not out["generated"] and not warns
+
+
+@pytest.mark.parametrize("suffix", [".nbc", ".nbi"])
+def test_truncated_numba_file_is_recompiled_with_one_warning(built_cache, tmp_path, suffix):
+    src, ref = built_cache
+    d = _copy_cache(src, tmp_path / "c")
+    files = sorted((d / "__pycache__").glob(f"underwalk_gen_*forward_dynamics*{suffix}"))
+    assert files, "the probe's forward dynamics was not cached by numba"
+    _truncate(files[0])
+    assert "DAMAGED" in codegen_report(d)
+    out, warns = _run(d)
+    assert out["a"] == ref and not out["generated"]
+    assert len(warns) == 1 and "numba's compiled code" in warns[0] and "damaged" in warns[0], warns
+    out, warns = _run(d)
+    assert out["a"] == ref and not warns
+    assert "DAMAGED" not in codegen_report(d)
+
+
+def codegen_report(d: Path) -> str:
+    env = dict(os.environ, UNDERWALK_CACHE_DIR=str(d))
+    res = subprocess.run([sys.executable, "-m", "underwalk", "cache", "info"], env=env, capture_output=True,
+                         text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    return res.stdout
+
+
+def test_read_only_complete_cache_is_used_as_is(built_cache, tmp_path):
+    src, ref = built_cache
+    d = _copy_cache(src, tmp_path / "c")
+    before = _snapshot(d)
+    # UNDERWALK_CACHE_READONLY makes underwalk treat the cache as a read-only mount would (the tests
+    # may run as root, for whom chmod does not stop writes); the chmod makes it real for other users
+    for p in [d, *d.rglob("*")]:
+        p.chmod(p.stat().st_mode & ~0o222)
+    try:
+        out, warns = _run(d, UNDERWALK_CACHE_READONLY="1")
+        assert out["a"] == ref and not out["generated"] and not warns
+        assert _snapshot(d) == before                  # nothing written, nothing touched
+        assert "read-only" in codegen_report(d).splitlines()[0] or os.geteuid() == 0
+    finally:
+        for p in [d, *d.rglob("*")]:
+            p.chmod(p.stat().st_mode | 0o200)
+
+
+def test_read_only_incomplete_cache_is_bypassed_with_one_warning(built_cache, tmp_path):
+    src, ref = built_cache
+    d = _copy_cache(src, tmp_path / "c")
+    (module,) = d.glob("underwalk_gen_*.py")
+    _truncate(module)
+    before = _snapshot(d)
+    out, warns = _run(d, UNDERWALK_CACHE_READONLY="1")
+    assert out["a"] == ref and out["generated"]
+    assert not out["path"].startswith(str(d))
+    assert len(warns) == 1 and "read-only" in warns[0] and "temporary directory" in warns[0], warns
+    assert _snapshot(d) == before
+
+
+def test_cache_dir_that_is_a_file_is_bypassed_and_reported(built_cache, tmp_path, monkeypatch, capsys):
+    _src, ref = built_cache
+    f = tmp_path / "not-a-dir"
+    f.write_text("I am a file\n")
+    out, warns = _run(f)
+    assert out["a"] == ref and out["generated"]
+    assert len(warns) == 1 and "not a directory" in warns[0] and "temporary directory" in warns[0], warns
+    assert f.read_text() == "I am a file\n"
+    monkeypatch.setenv("UNDERWALK_CACHE_DIR", str(f))
+    assert main(["cache", "info"]) == 0
+    assert "not a directory" in capsys.readouterr().out
+    assert main(["cache", "clear"]) == 2
+    assert "not a directory" in capsys.readouterr().err
+    assert f.read_text() == "I am a file\n"

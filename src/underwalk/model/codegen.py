@@ -55,7 +55,6 @@ solve is an unrolled Cholesky factorization (D is symmetric positive definite).
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import os
 import sys
 import tempfile
@@ -64,7 +63,7 @@ from pathlib import Path
 from ..errors import UnderwalkError
 
 __all__ = ["cache_dir", "structure_key", "load_kernels", "generate_source", "cache_entries", "clear_cache",
-           "templated_module", "max_links", "check_links", "CodegenError"]
+           "templated_module", "max_links", "check_links", "CodegenError", "cache_report"]
 
 CODEGEN_VERSION = "6"
 _HERE = Path(__file__).resolve().parent
@@ -408,6 +407,32 @@ class CodegenError(UnderwalkError, RuntimeError):
     """Generated code failed to compile or import; nothing was cached."""
 
 
+#: First line of every generated module: the SHA-256 of the rest of the file.
+_SEAL = "# underwalk-sha256: "
+
+
+def _seal(text: str) -> str:
+    """Prefix ``text`` with its content hash (checked by :func:`_read_sealed` on every load)."""
+    return f"{_SEAL}{hashlib.sha256(text.encode()).hexdigest()}\n{text}"
+
+
+def _read_sealed(path: Path) -> tuple[str | None, str]:
+    """The module text if ``path`` is complete and unmodified, else ``(None, reason)``."""
+    try:
+        raw = path.read_bytes()
+    except OSError as e:
+        return None, f"unreadable ({e.strerror})"
+    head, sep, body = raw.partition(b"\n")
+    if not head.startswith(_SEAL.encode()) or not sep:
+        return None, "no content hash (truncated, edited, or written by an older version)"
+    if hashlib.sha256(body).hexdigest() != head[len(_SEAL):].decode(errors="replace").strip():
+        return None, f"content hash mismatch ({len(raw)} bytes: truncated or edited)"
+    try:
+        return body.decode(), "ok"
+    except UnicodeDecodeError:
+        return None, "not UTF-8"
+
+
 def _check_source(text: str, path: Path, name: str | None = None) -> None:
     """Byte-compile and execute ``text`` (written at ``path``) in a scratch namespace; raise CodegenError if it fails.
 
@@ -423,22 +448,179 @@ def _check_source(text: str, path: Path, name: str | None = None) -> None:
 
 
 def _publish(path: Path, text: str) -> None:
-    """Write ``text`` to a unique temporary file beside ``path``, check it, then rename it into place.
+    """Write ``text`` (sealed with its hash) to a unique temporary file beside ``path``, check it, rename it into place.
 
     A module that fails :func:`_check_source` never reaches ``path``, so no
     later process finds a broken module in the cache.
     """
     path.parent.mkdir(parents=True, exist_ok=True)
+    sealed = _seal(text)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "w") as f:
-            f.write(text)
+            f.write(sealed)
         os.chmod(tmp, 0o644)          # mkstemp makes 0600; a shared cache must be readable by all
-        _check_source(text, Path(tmp), path.name)
+        _check_source(sealed, Path(tmp), path.name)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+# ---- numba's files beside a module: <dir>/__pycache__/<module>.<function>-<line>.py311[.k].nbi|.nbc
+
+
+def _numba_files(d: Path, name: str) -> list[Path]:
+    pyc = d / "__pycache__"
+    if not pyc.is_dir():
+        return []
+    return sorted(f for f in pyc.glob(f"{name}.*") if f.suffix in (".nbi", ".nbc"))
+
+
+def _numba_file_ok(f: Path) -> bool:
+    """Whether numba can read ``f``.
+
+    An index (``.nbi``) is unpickled as numba does (its version, then
+    ``(stamp, overloads)``; plain data) and every data file it names must
+    exist. A data file (``.nbc``) is walked opcode by opcode
+    (:func:`pickletools.genops`, nothing executed: unpickling it for real
+    would import the module) and must end exactly at its STOP opcode, which a
+    truncated file does not.
+    """
+    import pickle
+    import pickletools
+
+    try:
+        with open(f, "rb") as fh:
+            if f.suffix == ".nbi":
+                pickle.load(fh)
+                _stamp, overloads = pickle.loads(fh.read())
+                return all((f.parent / str(data_name)).is_file() for data_name in dict(overloads).values())
+            raw = fh.read()
+        last = None
+        for op, _arg, pos in pickletools.genops(raw):
+            last = (op.name, pos)
+        return last is not None and last[0] == "STOP" and last[1] == len(raw) - 1
+    except Exception:       # UnpicklingError, EOFError, ValueError, ... of a truncated or garbled file
+        return False
+
+
+def _damaged_numba_files(d: Path, name: str) -> list[Path]:
+    """Files of the functions of module ``name`` with at least one unreadable file (index or data)."""
+    files = _numba_files(d, name)
+    bad_groups = {f.name.split(".py", 1)[0] for f in files if not _numba_file_ok(f)}
+    return [f for f in files if f.name.split(".py", 1)[0] in bad_groups]
+
+
+def _install_numba_guard() -> None:
+    """Make numba treat an unreadable cache file of a generated module as a cache miss.
+
+    numba unpickles its index (``.nbi``) and data (``.nbc``) files lazily, on
+    a function's first call, and a truncated file raised ``UnpicklingError``
+    / ``EOFError`` on every later run. This wraps the two readers of
+    :class:`numba.core.caching.IndexDataCacheFile` (numba's own API for its
+    cache files): for files of underwalk's generated modules only
+    (``__pycache__/underwalk_*``), a file that does not load is removed with
+    one warning and reported as missing, so numba recompiles and overwrites
+    it. Checking at the point of use costs nothing on a healthy cache
+    (validating every file up front cost 0.3 s per warm start).
+    """
+    from numba.core import caching
+
+    cls = caching.IndexDataCacheFile
+    if getattr(cls, "_underwalk_guard", False):
+        return
+    load_index, load_data = cls._load_index, cls._load_data
+
+    def ours(path) -> bool:
+        path = Path(path)
+        return path.parent.name == "__pycache__" and path.name.startswith("underwalk_")
+
+    def damaged(path, err) -> None:
+        path = Path(path)
+        _warn(("numba", str(path)), f"numba's compiled code {path} was damaged ({type(err).__name__}: {err});"
+              " removed it, numba recompiles")
+        path.unlink(missing_ok=True)
+
+    def _load_index(self):
+        try:
+            return load_index(self)
+        except Exception as e:
+            if not ours(self._index_path):
+                raise
+            damaged(self._index_path, e)
+            return {}
+
+    def _load_data(self, name):
+        try:
+            return load_data(self, name)
+        except OSError:
+            raise
+        except Exception as e:
+            path = self._data_path(name)
+            if not ours(path):
+                raise
+            damaged(path, e)
+            raise FileNotFoundError(path) from e      # IndexDataCacheFile.load: OSError -> cache miss
+
+    cls._load_index = _load_index
+    cls._load_data = _load_data
+    cls._underwalk_guard = True
+
+
+# ---- where the cache is, and whether it can be written
+
+
+_STATE: dict = {}      # cache dir (str) -> (kind, detail); kind in ok | readonly | unusable
+_OVERLAY: dict = {}    # cache dir (str) -> temporary directory used instead (this process only)
+_WARNED: set = set()
+
+
+def _warn(key, msg: str) -> None:
+    """One line on stderr, once per process and ``key``."""
+    if key not in _WARNED:
+        _WARNED.add(key)
+        _say(msg)
+
+
+def _probe(d: Path) -> tuple[str, str]:
+    """Classify the cache directory: ``ok`` (writable), ``readonly`` or ``unusable`` (with the reason)."""
+    if os.environ.get("UNDERWALK_CACHE_READONLY", "").strip() not in ("", "0"):
+        return ("readonly", "UNDERWALK_CACHE_READONLY is set") if d.is_dir() else \
+            ("unusable", "UNDERWALK_CACHE_READONLY is set and the directory does not exist")
+    if d.exists() and not d.is_dir():
+        return "unusable", "it is not a directory"
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        return "unusable", f"it cannot be created ({e.strerror})"
+    try:
+        (d / "__pycache__").mkdir(exist_ok=True)
+        for sub in (d, d / "__pycache__"):
+            tempfile.TemporaryFile(dir=sub).close()
+    except OSError as e:
+        return "readonly", f"it is not writable ({e.strerror})"
+    return "ok", "writable"
+
+
+def _state(d: Path) -> tuple[str, str]:
+    key = str(d)
+    if key not in _STATE:
+        _STATE[key] = _probe(d)
+    return _STATE[key]
+
+
+def _overlay(d: Path) -> Path:
+    """This process's temporary cache used instead of ``d`` (removed at exit)."""
+    key = str(d)
+    if key not in _OVERLAY:
+        import atexit
+        import shutil
+
+        tmp = Path(tempfile.mkdtemp(prefix="underwalk-cache-"))
+        atexit.register(shutil.rmtree, tmp, True)
+        _OVERLAY[key] = tmp
+    return _OVERLAY[key]
 
 
 def cache_entries() -> list[Path]:
@@ -447,13 +629,49 @@ def cache_entries() -> list[Path]:
     return sorted(d.glob("underwalk_*.py")) if d.is_dir() else []
 
 
+def cache_report() -> str:
+    """What ``underwalk cache info`` prints: the directory's state and every module with its check.
+
+    Each generated module is checked against its content hash and its numba
+    files by unpickling them (what numba does when it loads them), so a
+    damaged entry is reported as such instead of counted.
+    """
+    d = cache_dir()
+    if not d.exists():
+        return f"{d}: does not exist yet (0 generated modules); it is created on first use"
+    if not d.is_dir():
+        return (f"{d}: not a directory (a file of {d.stat().st_size} bytes): not usable as the cache;"
+                " underwalk generates code in a temporary directory instead (one warning per run)."
+                " Remove the file or set UNDERWALK_CACHE_DIR to a directory.")
+    kind, why = _probe(d)
+    entries = cache_entries()
+    head = {"ok": "writable", "readonly": f"read-only ({why}): modules found here are used as they are,"
+            " missing or damaged ones are generated in a temporary directory for each run",
+            "unusable": f"not usable ({why})"}[kind]
+    lines = [f"{d}: {len(entries)} generated modules; {head}"]
+    for p in entries:
+        text, reason = _read_sealed(p)
+        nb = _numba_files(d, p.stem)
+        bad = [f for f in nb if not _numba_file_ok(f)]
+        status = "ok" if text is not None else f"DAMAGED: {reason}"
+        nbs = f"{len(nb)} numba files" + (f", {len(bad)} DAMAGED ({', '.join(f.name for f in bad)})" if bad else "")
+        size = p.stat().st_size / 1024
+        lines.append(f"  {p.name}  {size:.0f} kB  {status}; {nbs}")
+    if any("DAMAGED" in ln for ln in lines[1:]):
+        lines.append("damaged entries are removed and regenerated by the next run that needs them"
+                     " (or now: underwalk cache clear)")
+    return "\n".join(lines)
+
+
 def clear_cache() -> int:
     """Delete the generated modules and numba's compiled code for them; returns files removed."""
     import shutil
 
     d = cache_dir()
+    if not d.is_dir():
+        return 0
     n = 0
-    for p in cache_entries():
+    for p in [*cache_entries(), *d.glob(".underwalk_*.tmp")]:
         p.unlink(missing_ok=True)
         n += 1
     pyc = d / "__pycache__"
@@ -463,27 +681,114 @@ def clear_cache() -> int:
     return n
 
 
-def _import(path: Path, name: str):
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
+def _exec_module(path: Path, name: str, text: str):
+    """Import the verified ``text`` as module ``name`` with ``__file__ = path`` (numba caches beside it)."""
+    import types
+
+    module = types.ModuleType(name)
+    module.__file__ = str(path)
     sys.modules[name] = module
     try:
-        spec.loader.exec_module(module)
+        exec(compile(text, str(path), "exec"), module.__dict__)
     except BaseException:
         del sys.modules[name]
         raise
     return module
 
 
+def _remove_entry(d: Path, name: str) -> None:
+    (d / f"{name}.py").unlink(missing_ok=True)
+    for f in _numba_files(d, name):
+        f.unlink(missing_ok=True)
+
+
+def _load(name: str, make_text) -> tuple[object, Path, bool]:
+    """Import the generated module ``name`` from the cache, (re)generating it when missing or damaged.
+
+    Parameters
+    ----------
+    name : str
+        Module name (also the file name without ``.py``).
+    make_text : callable
+        Returns the module source (without the hash line); called only when
+        the module has to be generated.
+
+    Returns
+    -------
+    module, path, generated
+
+    Notes
+    -----
+    * Writable cache: a module whose content hash does not match, or that
+      fails to import, is removed with its numba files and regenerated, with
+      one warning; numba files that do not load are removed when numba first
+      reads them (numba then recompiles), with one warning
+      (:func:`_install_numba_guard`).
+    * Read-only cache (or ``UNDERWALK_CACHE_READONLY=1``): a complete, valid
+      module and its valid numba files are copied (times preserved, so
+      numba's staleness stamps still match) into a per-process temporary
+      directory and used from there, silently; a missing or damaged module is
+      generated there, with one warning. Nothing is written to the cache.
+    * A cache path that is a file or cannot be created: everything happens in
+      the temporary directory, with one warning.
+    """
+    if name in sys.modules:
+        mod = sys.modules[name]
+        return mod, Path(mod.__file__), False
+    d = cache_dir()
+    kind, why = _state(d)
+    src = d / f"{name}.py"
+    if kind == "unusable":
+        _warn(("unusable", str(d)), f"the code cache {d} is not usable ({why}); using the temporary directory"
+              f" {_overlay(d)} for this run (set UNDERWALK_CACHE_DIR to a writable directory to keep the code)")
+        d = _overlay(d)
+        src = d / f"{name}.py"
+        kind = "ok"
+    text, reason = (_read_sealed(src) if src.exists() else (None, "missing"))
+    if kind == "readonly":
+        dst_dir = _overlay(d)
+        dst = dst_dir / f"{name}.py"
+        if dst.exists():
+            text, reason = _read_sealed(dst)
+        elif text is not None:
+            import shutil
+
+            (dst_dir / "__pycache__").mkdir(exist_ok=True)
+            shutil.copy2(src, dst)
+            for f in _numba_files(d, name):
+                if _numba_file_ok(f):
+                    shutil.copy2(f, dst_dir / "__pycache__" / f.name)
+        else:
+            _warn(("readonly", str(d)), f"the code cache {d} is read-only ({why}) and its {name}.py is {reason};"
+                  f" generating it in the temporary directory {dst_dir} for this run")
+        d, src = dst_dir, dst
+    elif text is None and src.exists():
+        _warn(("damaged", name), f"the cached module {src} was damaged ({reason}); removed it and its compiled"
+              " code, regenerating")
+        _remove_entry(d, name)
+    _install_numba_guard()
+    if text is not None:
+        try:
+            return _exec_module(src, name, text), src, False
+        except Exception as e:          # valid bytes that no longer import (e.g. a changed numba)
+            _warn(("import", name), f"the cached module {src} does not import ({type(e).__name__}: {e});"
+                  " regenerating it")
+            _remove_entry(d, name)
+    _publish(src, make_text())
+    text, reason = _read_sealed(src)
+    if text is None:                   # pragma: no cover - the file was just written and checked
+        raise CodegenError(f"{src}: {reason} right after writing it (is another process corrupting the cache?)")
+    return _exec_module(src, name, text), src, True
+
+
 _TEMPLATED: dict = {}
 
 
-def templated_module(model, template: Path, prefix: str, imports: str, extra_sources=()):
+def templated_module(model, template, prefix: str, imports: str, extra_sources=()):
     """A compiled module built from a template for one model structure.
 
-    The template's text gets a header that imports ``imports`` from the
+    ``template`` is a path or a sequence of paths (concatenated in order).
+    The text gets a header that imports ``imports`` from the
     model's generated kernel module (and the constraint evaluator); it is
     written to the cache under a name hashing the model structure, the
     template and ``extra_sources`` (files it depends on), and imported, so
@@ -504,13 +809,10 @@ def templated_module(model, template: Path, prefix: str, imports: str, extra_sou
     for extra in extra_sources:
         h.update(Path(extra).read_bytes())
     name = f"{prefix}_{h.hexdigest()[:16]}"
-    path = cache_dir() / f"{name}.py"
-    if not path.exists():
-        header = (f'"""Generated from {Path(template).name} for {gen_name}: do not edit."""\n'
-                  f"from {gen_name} import ({imports})\n"
-                  "from underwalk.constraints._compiled import eval_packed\n")
-        _publish(path, header + text)
-    module = _import(path, name)
+    header = (f'"""Generated from {Path(template).name} for {gen_name}: do not edit."""\n'
+              f"from {gen_name} import ({imports})\n"
+              "from underwalk.constraints._compiled import eval_packed\n")
+    module, _path, _generated = _load(name, lambda: header + text)
     _TEMPLATED[key] = module
     return module
 
@@ -550,14 +852,9 @@ def load_kernels(order: tuple[int, ...], actuated: tuple[bool, ...]):
     check_links(n, "generated kernels")
     key = structure_key(order, actuated)
     name = f"underwalk_gen_{key}"
-    path = cache_dir() / f"{name}.py"
-    generated = False
-    if not path.exists():
-        t0 = time.perf_counter()
-        text = generate_source(order, actuated)
-        _publish(path, text)
-        generated = True
-        if n >= PROGRESS_MIN_LINKS:
-            _say(f"generated the {n}-link model kernels ({len(text) // 1024} kB, {time.perf_counter() - t0:.2f} s);"
-                 " numba compiles each kernel on its first call (seconds each at this size)")
-    return _import(path, name), path, generated
+    t0 = time.perf_counter()
+    module, path, generated = _load(name, lambda: generate_source(order, actuated))
+    if generated and n >= PROGRESS_MIN_LINKS:
+        _say(f"generated the {n}-link model kernels ({path.stat().st_size // 1024} kB, {time.perf_counter() - t0:.2f} s);"
+             " numba compiles each kernel on its first call (seconds each at this size)")
+    return module, path, generated

@@ -549,3 +549,28 @@ def test_cli_export(tmp_path, capsys):
     assert "phase must have 4 entries" in capsys.readouterr().err
     assert main(["export", "thesis-acrobot", "--out", str(tmp_path / "t"), "--max-torque", "1,x"]) == 2
     assert "--max-torque = '1,x': entry 2" in capsys.readouterr().err
+
+
+@needs_cc
+def test_other_chain_and_spline_constraints(tmp_path):
+    """A 3-link chain from planar_chain (chain coordinates) with cubic-spline constraints (several pieces,
+    so the binary search is exercised): C against the NumPy reference."""
+    from underwalk import planar_chain
+    from underwalk.constraints import Spline
+
+    model = planar_chain([0.5, 0.4, 0.3], [2.0, 1.5, 1.0], [0.25, 0.2, 0.15], [0.04, 0.02, 0.01])
+    x = np.linspace(-0.3, 0.3, 7)
+    cs = ConstraintSet({1: Spline(np.c_[x, 0.4 - 0.8 * x + 0.3 * x ** 2]),
+                        2: Spline(np.c_[x, -0.2 + 0.5 * np.sin(3 * x)])}, name="splines")
+    gains = Gains.poles(20.0, 0.9, 2)
+    ctl = CController(export_c(model, cs, gains, tmp_path))
+    assert cs.packed().nbreaks.tolist() == [7, 7]
+    X = near_manifold(cs, 3, 2000, seed=15)
+    rcs, U = ctl.many(X)
+    ref = [reference(model, cs, gains, x[:3], x[3:]) for x in X]
+    np.testing.assert_array_equal(rcs, [r[0] for r in ref])
+    ok = rcs == 0
+    assert ok.all()
+    cond = 1.0 / np.abs(np.array([r[2] for r in ref]))
+    assert cond.max() <= 100.0                # well conditioned: the 1e-12 bound of the module docstring
+    assert np.max(rel_err(U, np.array([r[1] for r in ref]), np.array([r[3] for r in ref]))) <= REL_TOL

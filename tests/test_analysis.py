@@ -267,9 +267,9 @@ def to_robot(x):
     return np.array([st, np.pi + sw - st, dst, dsw - dst])
 
 
-@pytest.fixture(scope="module")
-def underwalk_gait():
-    from underwalk.analysis import foot_height_section, walker_step_map
+def underwalk_step(slope, rtol):
+    """Step map of underwalk's passive compass gait (hybrid Walker) on ``slope``."""
+    from underwalk.analysis import walker_step_map
     from underwalk.control import Passive
     from underwalk.hybrid import Settings
     from underwalk.hybrid.walk import Walker
@@ -277,10 +277,17 @@ def underwalk_gait():
     from underwalk.sim.simulate import StopRule
 
     model = compass_gait()
-    # tolerances as the reference's, so that the two maps agree to ~1e-10
     wk = Walker(model, Passive(model), StopRule(strike_distance=0.05, scuff="ignore", hip_min=0.5),
-                Settings(rtol=1e-11, atol=1e-11, max_step=0.01), slope=REF.slope, mu=1.0, t_max=2.0)
-    step = walker_step_map(wk)
+                Settings(rtol=rtol, atol=rtol, max_step=0.01), slope=slope, mu=1.0, t_max=2.0)
+    return walker_step_map(wk), model
+
+
+@pytest.fixture(scope="module")
+def underwalk_gait():
+    from underwalk.analysis import foot_height_section
+
+    # tolerances as the reference's, so that the two maps agree to ~1e-10
+    step, model = underwalk_step(REF.slope, 1e-11)
     # the textbook start has the legs together (on the foot-height section's degenerate branch):
     # the default presteps = 1 turns it into a post-impact state first
     return fixed_point(step, to_robot(START), foot_height_section(model, REF.slope), rel_noise=1e-11), step
@@ -305,3 +312,16 @@ def test_underwalk_compass_gait_multipliers_match_variational(underwalk_gait, re
     mu_ref = np.sort_complex(np.linalg.eigvals(reference_jacobian))
     assert np.max(np.abs(mu - mu_ref)) <= 1e-6
     assert fp.stable is True
+
+
+def test_underwalk_period_two_gait_matches_the_reference():
+    # past the flip bifurcation both codes settle on the same period-two attractor (continued from
+    # 0.0525 rad: from the textbook start itself both trip at 0.085 rad)
+    slopes = [0.0525, 0.085]
+    ref = bifurcation(lambda s: replace(REF, slope=s).step, slopes, START, transient=60, record=4)
+    uw = bifurcation(lambda s: underwalk_step(s, 1e-11)[0], slopes, to_robot(START), transient=60, record=4)
+    assert ref.period.tolist() == [1, 2] and uw.period.tolist() == [1, 2]
+    # theta1 = st: the same observable in both coordinates. The same 128-step walk integrated by two
+    # codes at rtol 1e-11: measured 3e-12 apart; 1e-8 allows for growth of the differences along the walk
+    assert np.max(np.abs(uw.values - ref.values)) <= 1e-8
+    assert np.max(np.abs(uw.durations - ref.durations)) <= 1e-8

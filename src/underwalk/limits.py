@@ -43,8 +43,10 @@ LIMITS: dict[str, Limit] = {lim.name: lim for lim in (
     Limit("repeat", 10_000, "UNDERWALK_MAX_REPEAT", "timed repetitions of simulate --repeat"),
     Limit("knots", 64, "UNDERWALK_MAX_KNOTS",
           "points of a Lagrange or spline constraint, control points of a Bezier constraint"),
-    Limit("degree", 20, "UNDERWALK_MAX_DEGREE",
-          "degree of a polynomial constraint and of the embedding's knee polynomials (knee_degree)"),
+    Limit("degree", 20, "UNDERWALK_MAX_DEGREE", "degree of a polynomial or Bezier constraint"),
+    Limit("knee_degree", 8, "UNDERWALK_MAX_KNEE_DEGREE",
+          "degree of the embedding's knee polynomials; 4 to 8 give a controller, 9 to 16 fail at once in the"
+          " reference's shooting, 20 runs its shooting ODE for many minutes"),
     Limit("links", 12, "UNDERWALK_MAX_LINKS",
           "links of a robot (parts file, planar_chain, derived and generated model)"),
     Limit("parts", 1_000, "UNDERWALK_MAX_PARTS", "parts in one segment of a parts file"),

@@ -14,13 +14,14 @@ key path of the bad value.
 
 from __future__ import annotations
 
-import math
 import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from ..errors import ConfigError, ParameterError
+from .. import _validate as V
+from .. import limits
+from ..errors import ConfigError, ParameterError, UnderwalkError
 from ..model.params import ChainParams, Link
 
 __all__ = ["Part", "Segment", "PartsSpec", "load_parts", "ctu_parts_path"]
@@ -136,76 +137,130 @@ def ctu_parts_path() -> Path:
 def _num(d: dict, key: str, where: str, src: str, *, positive=False, nonneg=False) -> float:
     if key not in d:
         raise ConfigError(f"{src}: {where}.{key} is missing")
-    v = d[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ConfigError(f"{src}: {where}.{key} = {v!r}: must be a finite number")
-    if positive and v <= 0:
-        raise ConfigError(f"{src}: {where}.{key} = {v!r}: must be > 0")
-    if nonneg and v < 0:
-        raise ConfigError(f"{src}: {where}.{key} = {v!r}: must be >= 0")
-    return float(v)
+    try:
+        return V.number(d[key], f"{src}: {where}.{key}", lo=0.0 if (positive or nonneg) else None, lo_open=positive)
+    except ParameterError as exc:
+        raise ConfigError(str(exc)) from None
+
+
+def _text(d: dict, key: str, where: str, src: str, default: str) -> str:
+    v = d.get(key, default)
+    if not isinstance(v, str):
+        raise ConfigError(f"{src}: {where}.{key} = {V.show(v)}: must be a string")
+    return v
 
 
 def _check_keys(d: dict, allowed: set, where: str, src: str) -> None:
     if not isinstance(d, dict):
-        raise ConfigError(f"{src}: {where} must be a table, got {d!r}")
+        raise ConfigError(f"{src}: {where} must be a table, got {V.show(d)}")
     extra = sorted(set(d) - allowed)
     if extra:
         raise ConfigError(f"{src}: unknown key {where}.{extra[0]} (allowed: {', '.join(sorted(allowed))})")
 
 
+def _list(d: dict, key: str, where: str, src: str) -> list:
+    v = d.get(key, [])
+    if not isinstance(v, list):
+        raise ConfigError(f"{src}: {where}.{key} = {V.show(v)}: must be a list of tables")
+    return v
+
+
+#: how far [m] a bar's end may stick out of its segment (rounding of the file's decimals)
+_BAR_SLACK = 1e-9
+
+
 def load_parts(path: str | Path | None = None) -> PartsSpec:
-    """Read a parts file (default: the CTU testbed) and check every value."""
+    """Read a parts file (default: the CTU testbed) and check every value.
+
+    Raises
+    ------
+    ConfigError
+        Naming the file, the key path and the value: a path that is not a
+        readable UTF-8 regular file within the ``file_bytes`` bound, invalid
+        TOML, a missing or unknown key, a value of the wrong type, a
+        non-positive mass or length, a part or a bar that does not lie on its
+        segment, more links or parts than the ``links`` / ``parts`` bounds of
+        :mod:`underwalk.limits`.
+    """
     path = Path(path) if path is not None else ctu_parts_path()
     src = str(path)
+    text = V.read_text_file(path, "parts file")
     try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{src}: no such parts file") from None
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{src}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{src}: not valid TOML here: arrays or tables nested too deeply for the parser") from None
+    try:
+        return _build(data, path, src)
+    except ConfigError:
+        raise
+    except UnderwalkError as exc:
+        raise ConfigError(f"{src}: {exc}") from None
+
+
+def _build(data: dict, path: Path, src: str) -> PartsSpec:
     _check_keys(data, {"robot", "segments"}, "(top level)", src)
     robot = data.get("robot", {})
     _check_keys(robot, {"name", "description", "gravity", "chain"}, "robot", src)
     segs_raw = data.get("segments")
     if not segs_raw:
         raise ConfigError(f"{src}: [segments] is missing or empty")
+    _check_keys(segs_raw, set(segs_raw), "segments", src)
+    limits.check("links", len(segs_raw), f"{src}: [segments] has {len(segs_raw)} segments, which")
     segments = {}
     for sname, sd in segs_raw.items():
         where = f"segments.{sname}"
         _check_keys(sd, {"origin", "length", "parts"}, where, src)
         length = _num(sd, "length", where, src, positive=True)
+        parts_raw = _list(sd, "parts", where, src)
+        limits.check("parts", len(parts_raw), f"{src}: {where}.parts has {len(parts_raw)} parts, which")
         parts = []
-        for i, pd in enumerate(sd.get("parts", [])):
+        for i, pd in enumerate(parts_raw):
             pw = f"{where}.parts[{i}]"
             _check_keys(pd, {"name", "mass", "position", "shape", "bar_length"}, pw, src)
             shape = pd.get("shape", "point")
             if shape not in _SHAPES:
-                raise ConfigError(f"{src}: {pw}.shape = {shape!r}: must be one of {_SHAPES}")
+                raise ConfigError(f"{src}: {pw}.shape = {V.show(shape)}: must be one of {_SHAPES}")
             mass = _num(pd, "mass", pw, src, positive=True)
             pos = _num(pd, "position", pw, src)
             if not (0.0 <= pos <= length):
                 raise ConfigError(f"{src}: {pw}.position = {pos!r} m: must lie on the segment, in [0, {length}]")
-            bl = _num(pd, "bar_length", pw, src, positive=True) if shape == "bar" else 0.0
-            parts.append(Part(str(pd.get("name", f"part{i}")), mass, pos, shape, bl))
+            if shape == "bar":
+                bl = _num(pd, "bar_length", pw, src, positive=True)
+                lo, hi = pos - bl / 2, pos + bl / 2
+                if lo < -_BAR_SLACK or hi > length + _BAR_SLACK:
+                    raise ConfigError(f"{src}: {pw}.bar_length = {bl!r} m: a bar centred at {pos:g} m spans"
+                                      f" [{lo:.6g}, {hi:.6g}] m, off the segment [0, {length:g}] m"
+                                      f" ({where}.length)")
+            else:
+                if "bar_length" in pd:
+                    raise ConfigError(f"{src}: {pw}.bar_length applies only to shape = 'bar' (this part is a point)")
+                bl = 0.0
+            parts.append(Part(_text(pd, "name", pw, src, f"part{i}"), mass, pos, shape, bl))
         if not parts:
             raise ConfigError(f"{src}: {where}.parts is empty: a segment needs at least one part")
-        segments[sname] = Segment(sname, str(sd.get("origin", "origin")), length, tuple(parts))
+        segments[sname] = Segment(sname, _text(sd, "origin", where, src, "origin"), length, tuple(parts))
     chain = []
     chain_raw = robot.get("chain") or [{"segment": s} for s in segments]
+    if not isinstance(chain_raw, list):
+        raise ConfigError(f"{src}: robot.chain = {V.show(chain_raw)}: must be a list of tables")
+    limits.check("links", len(chain_raw), f"{src}: robot.chain has {len(chain_raw)} links, which")
     for i, cd in enumerate(chain_raw):
         cw = f"robot.chain[{i}]"
         _check_keys(cd, {"segment", "reversed", "name"}, cw, src)
-        s = cd.get("segment")
-        if s not in segments:
-            raise ConfigError(f"{src}: {cw}.segment = {s!r}: no such segment (have {', '.join(segments)})")
+        if "segment" not in cd:
+            raise ConfigError(f"{src}: {cw}.segment is missing")
+        s = cd["segment"]
+        if not isinstance(s, str) or s not in segments:
+            raise ConfigError(f"{src}: {cw}.segment = {V.show(s)}: no such segment (have {', '.join(segments)})")
         rev = cd.get("reversed", False)
         if not isinstance(rev, bool):
-            raise ConfigError(f"{src}: {cw}.reversed = {rev!r}: must be true or false")
-        chain.append((s, rev, str(cd.get("name", s))))
+            raise ConfigError(f"{src}: {cw}.reversed = {V.show(rev)}: must be true or false")
+        chain.append((s, rev, _text(cd, "name", cw, src, s)))
     gravity = _num(robot, "gravity", "robot", src, nonneg=True) if "gravity" in robot else 9.81
     try:
-        spec = PartsSpec(str(robot.get("name", path.stem)), str(robot.get("description", "")),
+        spec = PartsSpec(_text(robot, "name", "robot", src, path.stem), _text(robot, "description", "robot", src, ""),
                          gravity, segments, tuple(chain), src)
         spec.links()
     except ParameterError as exc:

@@ -59,7 +59,7 @@ def _omega(what, v):
 
 def _knee_degree(what, v):
     d = V.integer(v, what, lo=1)
-    limits.check("degree", d, f"{what} = {d}")
+    limits.check("knee_degree", d, f"{what} = {d}")
 
 
 def _gain_vec(what, v):
@@ -106,7 +106,8 @@ _SCHEMA = {
     # the Acrobot-embedding controller (method = "embedding"), see underwalk.embedding
     "embedding": {"knee_omega": _omega, "knee_zeta": _num(lo=0.0), "w_scale": _num(lo=0.0, lo_open=True),
                   "scales": _positive_vec, "knee_degree": _knee_degree,
-                  "reference_T": _num(lo=0.0, lo_open=True, unit="s")},
+                  # a step lasts 0.1-0.5 s; a longer reference would integrate the shooting ODE for ages
+                  "reference_T": _num(lo=0.0, lo_open=True, hi=10.0, unit="s")},
 }
 #: keys of [stop] the embedding method uses
 _EMBEDDING_STOP = ("strike_tolerance", "strike_distance", "hip_min", "max_velocity", "singular_tol")

@@ -183,3 +183,32 @@ def test_walk_scenario_compass_gait_and_thesis():
     # a thesis gait: it ends with a named status and a message, whatever it is
     res = walker_from_scenario(load_scenario("thesis-lagrange4"), steps=3).run()
     assert res.status in uw.sim.STATUSES and res.message
+
+
+def test_dop853_and_dp5_converge_to_the_same_strike(ctu):
+    # both integrators with their dense outputs locate the foot strike; errors shrink with the tolerance
+    # (the reference is DOP853 at rtol 1e-13): DP5 at 1e-9 within 1e-10 s, DOP853 at 1e-9 within 1e-11 s
+    # (its 8th order: measured 4e-13), and the error falls by >= 10x from rtol 1e-7 to 1e-10 for each
+    cset = C.preset("lagrange4")
+    ctrl = VirtualConstraintController(ctu, cset, Gains.thesis(100.0))
+    from underwalk.hybrid import stop_guards
+
+    guards = stop_guards(ctu, StopRule(hip_min=0.3))
+    q0 = np.array([-0.1213, 3.5612, -0.1812, 0.2188])
+    dq0 = np.array([1.5, -7.9128, 4.8934, 4.8934])
+
+    def t_end(method, tol):
+        run = PhaseSimulator(ctu, ctrl, guards, Settings(rtol=tol, atol=tol, max_step=1.0, method=method)).run(
+            q0, dq0, 0.25)
+        assert run.status == "foot_strike"
+        return run.t[-1], run.stats["nfev"]
+
+    ref, _ = t_end("DOP853", 1e-13)
+    errs = {m: [abs(t_end(m, tol)[0] - ref) for tol in (1e-7, 1e-10)] for m in ("DP5", "DOP853")}
+    assert abs(t_end("DP5", 1e-9)[0] - ref) < 1e-10
+    assert abs(t_end("DOP853", 1e-9)[0] - ref) < 1e-11
+    for m, (coarse, fine) in errs.items():
+        assert fine < coarse / 10, (m, coarse, fine)
+    # without a step cap DOP853 needs fewer evaluations at rtol 1e-9 (measured 460 against 727)
+    assert t_end("DOP853", 1e-9)[1] < t_end("DP5", 1e-9)[1]
+    assert Settings().integrator == "DP5" and Settings(rtol=1e-11, atol=1e-11).integrator == "DOP853"

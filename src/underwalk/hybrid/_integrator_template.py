@@ -26,6 +26,7 @@ import math
 
 import numpy as np
 from numba import njit
+from scipy.integrate import DOP853 as _DOP853
 
 # --- guard table columns
 GK_KIND = 0        # K_*
@@ -85,6 +86,22 @@ _P = np.array([
     [0.0, -282668133 / 205662961, 2019193451 / 616988883, -1453857185 / 822651844],
     [0.0, 40617522 / 29380423, -110615467 / 29380423, 69997945 / 29380423],
 ])
+
+
+# Dormand-Prince 8(5,3) (Hairer, Norsett, Wanner, Solving ODEs I, II.10): the coefficients of
+# scipy.integrate.DOP853 (public class attributes), frozen into the compiled code as constants.
+_A8 = np.ascontiguousarray(_DOP853.A, dtype=np.float64)            # (12, 12)
+_B8 = np.ascontiguousarray(_DOP853.B, dtype=np.float64)            # (12,)
+_C8 = np.ascontiguousarray(_DOP853.C, dtype=np.float64)            # (12,)
+_E3_8 = np.ascontiguousarray(_DOP853.E3, dtype=np.float64)         # (13,)
+_E5_8 = np.ascontiguousarray(_DOP853.E5, dtype=np.float64)         # (13,)
+_AX8 = np.ascontiguousarray(_DOP853.A_EXTRA, dtype=np.float64)     # (3, 16) the dense output's stages
+_CX8 = np.ascontiguousarray(_DOP853.C_EXTRA, dtype=np.float64)     # (3,)
+_D8 = np.ascontiguousarray(_DOP853.D, dtype=np.float64)            # (4, 16)
+
+#: integrators: DP5 = Dormand-Prince 5(4) (scipy RK45), DOP853 = Dormand-Prince 8(5,3) (scipy DOP853)
+M_DP5 = 5
+M_DOP853 = 8
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -181,24 +198,36 @@ def guard_active(gi, x, pp, ground, gk, gp, with_velocity):
 
 
 @njit(cache=True, error_model="numpy")
-def _interp(x0, hstep, K, s, out):
+def _interp(method, x0, hstep, K, F, s, out):
+    """The dense output at fraction s of the step from x0: Shampine's quartic (DP5), degree 7 (DOP853)."""
     m = x0.shape[0]
-    s2 = s * s
-    s3 = s2 * s
-    s4 = s3 * s
+    if method == M_DP5:
+        s2 = s * s
+        s3 = s2 * s
+        s4 = s3 * s
+        for i in range(m):
+            acc = 0.0
+            for r in range(7):
+                acc += K[r, i] * (_P[r, 0] * s + _P[r, 1] * s2 + _P[r, 2] * s3 + _P[r, 3] * s4)
+            out[i] = x0[i] + hstep * acc
+        return
     for i in range(m):
-        acc = 0.0
-        for r in range(7):
-            acc += K[r, i] * (_P[r, 0] * s + _P[r, 1] * s2 + _P[r, 2] * s3 + _P[r, 3] * s4)
-        out[i] = x0[i] + hstep * acc
+        y = 0.0
+        for j in range(7):
+            y += F[6 - j, i]
+            if j % 2 == 0:
+                y *= s
+            else:
+                y *= 1.0 - s
+        out[i] = y + x0[i]
 
 
 @njit(cache=True, error_model="numpy")
-def _locate(gi, x0, hstep, K, pp, c, ground, gk, gp, g0, xs):
+def _locate(method, gi, x0, hstep, K, F, pp, c, ground, gk, gp, g0, xs):
     """Root in s of guard gi on the dense output over the step (Illinois, ~1e-15 in s)."""
     a, b = 0.0, 1.0
     fa = g0
-    _interp(x0, hstep, K, 1.0, xs)
+    _interp(method, x0, hstep, K, F, 1.0, xs)
     fb = guard_value(gi, xs, pp, c, ground, gk, gp)
     side = 0
     cc = 1.0
@@ -209,7 +238,7 @@ def _locate(gi, x0, hstep, K, pp, c, ground, gk, gp, g0, xs):
             cc = (a * fb - b * fa) / (fb - fa)
         if not (a < cc < b):
             cc = 0.5 * (a + b)
-        _interp(x0, hstep, K, cc, xs)
+        _interp(method, x0, hstep, K, F, cc, xs)
         fc = guard_value(gi, xs, pp, c, ground, gk, gp)
         if fc == 0.0 or (b - a) < 1e-15:
             break
@@ -229,7 +258,120 @@ def _locate(gi, x0, hstep, K, pp, c, ground, gk, gp, g0, xs):
 
 
 @njit(cache=True, error_model="numpy")
-def simulate(x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd, c, ground, gk, gp, lim,
+def _try_dp5(t, x, hs, K, xs, xn, rtol, atol, pp, same, act, cd, ws, D, h, L, f, acc, tau):
+    """One Dormand-Prince 5(4) trial step: xn, K[1..6]; returns (min |health|, health finite, error norm)."""
+    m = x.shape[0]
+    for i in range(m):
+        xs[i] = x[i] + hs * _A21 * K[0, i]
+    r1 = rhs(t + _C2 * hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[1])
+    for i in range(m):
+        xs[i] = x[i] + hs * (_A31 * K[0, i] + _A32 * K[1, i])
+    r2 = rhs(t + _C3 * hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[2])
+    for i in range(m):
+        xs[i] = x[i] + hs * (_A41 * K[0, i] + _A42 * K[1, i] + _A43 * K[2, i])
+    r3 = rhs(t + _C4 * hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[3])
+    for i in range(m):
+        xs[i] = x[i] + hs * (_A51 * K[0, i] + _A52 * K[1, i] + _A53 * K[2, i] + _A54 * K[3, i])
+    r4 = rhs(t + _C5 * hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[4])
+    for i in range(m):
+        xs[i] = x[i] + hs * (_A61 * K[0, i] + _A62 * K[1, i] + _A63 * K[2, i]
+                             + _A64 * K[3, i] + _A65 * K[4, i])
+    r5 = rhs(t + hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[5])
+    for i in range(m):
+        xn[i] = x[i] + hs * (_B1 * K[0, i] + _B3 * K[2, i] + _B4 * K[3, i]
+                             + _B5 * K[4, i] + _B6 * K[5, i])
+    r6 = rhs(t + hs, xn, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[6])
+    rmin = min(abs(r1), abs(r2), abs(r3), abs(r4), abs(r5), abs(r6))
+    rfin = math.isfinite(r1 + r2 + r3 + r4 + r5 + r6)
+    enorm = 0.0
+    finite = True
+    for i in range(m):
+        err = hs * (_E1 * K[0, i] + _E3 * K[2, i] + _E4 * K[3, i] + _E5 * K[4, i]
+                    + _E6 * K[5, i] + _E7 * K[6, i])
+        sc = atol + max(abs(x[i]), abs(xn[i])) * rtol
+        enorm += (err / sc) ** 2
+        if not math.isfinite(xn[i]) or not math.isfinite(K[6, i]):
+            finite = False
+    enorm = math.sqrt(enorm / m) if finite else math.inf
+    return rmin, rfin, enorm
+
+
+@njit(cache=True, error_model="numpy")
+def _try_dop853(t, x, hs, K, xs, xn, rtol, atol, pp, same, act, cd, ws, D, h, L, f, acc, tau):
+    """One DOP853 trial step: xn, K[1..12]; returns (min |health|, health finite, error norm).
+
+    The error norm is scipy's: the 5th- and 3rd-order estimates combined as
+    |h| e5^2 / sqrt((e5^2 + 0.01 e3^2) m).
+    """
+    m = x.shape[0]
+    rmin = math.inf
+    rsum = 0.0
+    for s in range(1, 12):
+        for i in range(m):
+            a = 0.0
+            for j in range(s):
+                a += _A8[s, j] * K[j, i]
+            xs[i] = x[i] + hs * a
+        r = rhs(t + _C8[s] * hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[s])
+        rmin = min(rmin, abs(r))
+        rsum += r
+    for i in range(m):
+        a = 0.0
+        for j in range(12):
+            a += _B8[j] * K[j, i]
+        xn[i] = x[i] + hs * a
+    r = rhs(t + hs, xn, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[12])
+    rmin = min(rmin, abs(r))
+    rsum += r
+    e5 = 0.0
+    e3 = 0.0
+    finite = True
+    for i in range(m):
+        sc = atol + max(abs(x[i]), abs(xn[i])) * rtol
+        a5 = 0.0
+        a3 = 0.0
+        for j in range(13):
+            a5 += _E5_8[j] * K[j, i]
+            a3 += _E3_8[j] * K[j, i]
+        e5 += (a5 / sc) ** 2
+        e3 += (a3 / sc) ** 2
+        if not math.isfinite(xn[i]) or not math.isfinite(K[12, i]):
+            finite = False
+    if not finite:
+        enorm = math.inf
+    elif e5 == 0.0 and e3 == 0.0:
+        enorm = 0.0
+    else:
+        enorm = hs * e5 / math.sqrt((e5 + 0.01 * e3) * m)
+    return rmin, math.isfinite(rsum), enorm
+
+
+@njit(cache=True, error_model="numpy")
+def _dense_dop853(t, x, xn, hs, K, F, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau):
+    """The three extra stages of DOP853's dense output and its coefficients F (7, m)."""
+    m = x.shape[0]
+    for s in range(13, 16):
+        row = s - 13
+        for i in range(m):
+            a = 0.0
+            for j in range(s):
+                a += _AX8[row, j] * K[j, i]
+            xs[i] = x[i] + hs * a
+        rhs(t + _CX8[row] * hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[s])
+    for i in range(m):
+        dy = xn[i] - x[i]
+        F[0, i] = dy
+        F[1, i] = hs * K[0, i] - dy
+        F[2, i] = 2.0 * dy - hs * (K[12, i] + K[0, i])
+        for r in range(4):
+            a = 0.0
+            for j in range(16):
+                a += _D8[r, j] * K[j, i]
+            F[3 + r, i] = hs * a
+
+
+@njit(cache=True, error_model="numpy")
+def simulate(method, x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd, c, ground, gk, gp, lim,
              max_points, max_events):
     """Integrate one continuous phase from (t0, x0) until a stopping guard, t_max or a failure.
 
@@ -254,7 +396,8 @@ def simulate(x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd, c, gro
     f = np.empty(n)
     acc = np.empty(n)
     tau = np.empty(nu)
-    K = np.empty((7, m))
+    K = np.empty((16, m))          # stages (DP5: 7, DOP853: 13 and 3 for the dense output)
+    F = np.empty((7, m))           # DOP853 dense-output coefficients
     xs = np.empty(m)
     xn = np.empty(m)
     g_old = np.empty(ng)
@@ -330,29 +473,15 @@ def simulate(x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd, c, gro
             if hs < h_min_abs:
                 status = ST_STEP_COLLAPSE
                 break
-            for i in range(m):
-                xs[i] = x[i] + hs * _A21 * K[0, i]
-            r1 = rhs(t + _C2 * hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[1])
-            for i in range(m):
-                xs[i] = x[i] + hs * (_A31 * K[0, i] + _A32 * K[1, i])
-            r2 = rhs(t + _C3 * hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[2])
-            for i in range(m):
-                xs[i] = x[i] + hs * (_A41 * K[0, i] + _A42 * K[1, i] + _A43 * K[2, i])
-            r3 = rhs(t + _C4 * hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[3])
-            for i in range(m):
-                xs[i] = x[i] + hs * (_A51 * K[0, i] + _A52 * K[1, i] + _A53 * K[2, i] + _A54 * K[3, i])
-            r4 = rhs(t + _C5 * hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[4])
-            for i in range(m):
-                xs[i] = x[i] + hs * (_A61 * K[0, i] + _A62 * K[1, i] + _A63 * K[2, i]
-                                     + _A64 * K[3, i] + _A65 * K[4, i])
-            r5 = rhs(t + hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[5])
-            for i in range(m):
-                xn[i] = x[i] + hs * (_B1 * K[0, i] + _B3 * K[2, i] + _B4 * K[3, i]
-                                     + _B5 * K[4, i] + _B6 * K[5, i])
-            r6 = rhs(t + hs, xn, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[6])
-            stats[0] += 6
-            rmin = min(abs(r1), abs(r2), abs(r3), abs(r4), abs(r5), abs(r6))
-            if not math.isfinite(r1 + r2 + r3 + r4 + r5 + r6):
+            if method == M_DP5:
+                rmin, rfin, enorm = _try_dp5(t, x, hs, K, xs, xn, rtol, atol, pp, same, act, cd, ws, D, h, L, f,
+                                             acc, tau)
+                stats[0] += 6
+            else:
+                rmin, rfin, enorm = _try_dop853(t, x, hs, K, xs, xn, rtol, atol, pp, same, act, cd, ws, D, h, L,
+                                                f, acc, tau)
+                stats[0] += 12
+            if not rfin:
                 # a controller value overflowed inside this step: end at the last good state
                 status = ST_NON_FINITE
                 break
@@ -360,23 +489,14 @@ def simulate(x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd, c, gro
                 # the controller became singular inside this step: end at the last good state
                 status = ST_SINGULAR
                 break
-            enorm = 0.0
-            finite = True
-            for i in range(m):
-                err = hs * (_E1 * K[0, i] + _E3 * K[2, i] + _E4 * K[3, i] + _E5 * K[4, i]
-                            + _E6 * K[5, i] + _E7 * K[6, i])
-                sc = atol + max(abs(x[i]), abs(xn[i])) * rtol
-                enorm += (err / sc) ** 2
-                if not math.isfinite(xn[i]) or not math.isfinite(K[6, i]):
-                    finite = False
-            enorm = math.sqrt(enorm / m) if finite else math.inf
+            expo = -0.2 if method == M_DP5 else -0.125    # -1 / (error estimator order + 1)
             if enorm <= 1.0:
                 accepted = True
-                fac = 10.0 if enorm == 0.0 else min(10.0, 0.9 * enorm ** -0.2)
+                fac = 10.0 if enorm == 0.0 else min(10.0, 0.9 * enorm ** expo)
                 h_next = min(hs * fac, h_max)
             else:
                 stats[2] += 1
-                fac = 0.2 if not math.isfinite(enorm) else max(0.2, 0.9 * enorm ** -0.2)
+                fac = 0.2 if not math.isfinite(enorm) else max(0.2, 0.9 * enorm ** expo)
                 hs = hs * fac
         if status != ST_RUNNING:
             break
@@ -387,6 +507,7 @@ def simulate(x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd, c, gro
             g_new[gi] = guard_value(gi, xn, pp, c, ground, gk, gp)
         s_stop = 2.0
         g_stop = -1
+        dense = method == M_DP5      # DOP853's dense output costs 3 more evaluations: only when needed
         for gi in range(ng):
             action = gk[gi, GK_ACTION]
             if action == A_OFF:
@@ -399,8 +520,12 @@ def simulate(x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd, c, gro
                 crossed = go < 0.0 and gn >= 0.0
             if not crossed:
                 continue
-            s = _locate(gi, x, hs, K, pp, c, ground, gk, gp, go, xs)
-            _interp(x, hs, K, s, xs)
+            if not dense:
+                _dense_dop853(t, x, xn, hs, K, F, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau)
+                stats[0] += 3
+                dense = True
+            s = _locate(method, gi, x, hs, K, F, pp, c, ground, gk, gp, go, xs)
+            _interp(method, x, hs, K, F, s, xs)
             if not guard_active(gi, xs, pp, ground, gk, gp, True):
                 continue
             if action == A_STOP:
@@ -413,7 +538,7 @@ def simulate(x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd, c, gro
                 EX[nev] = xs
                 nev += 1
         if g_stop >= 0:
-            _interp(x, hs, K, s_stop, xs)
+            _interp(method, x, hs, K, F, s_stop, xs)
             t = t + s_stop * hs
             x[:] = xs
             T[npts] = t
@@ -433,8 +558,9 @@ def simulate(x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd, c, gro
         T[npts] = t
         X[npts] = x
         npts += 1
+        last = 6 if method == M_DP5 else 12     # first same as last
         for i in range(m):
-            K[0, i] = K[6, i]
+            K[0, i] = K[last, i]
         for gi in range(ng):
             g_old[gi] = g_new[gi]
         vbig = False

@@ -31,7 +31,16 @@ class Settings:
     Parameters
     ----------
     rtol, atol : float
-        Tolerances (scipy's RK45 error norm).
+        Tolerances (scipy's error norms of RK45 and DOP853).
+    method : {"auto", "DP5", "DOP853"}
+        Dormand-Prince 5(4) (scipy's RK45, Shampine's dense output) or 8(5,3)
+        (scipy's DOP853, 7th-degree dense output, 3 extra evaluations only on
+        steps where a guard crosses). ``auto`` takes DOP853 where it is
+        cheaper: ``rtol < 1e-10`` or ``max_step >= 0.02`` s. Measured
+        (docs/benchmarks.md): a thesis step at rtol 1e-9 costs DP5 727
+        evaluations and DOP853 460 without a step cap, but 772 with the
+        thesis's ``max_step = 2e-3`` (the cap, not the error, limits DOP853's
+        steps); at rtol 1e-12 DOP853 needs 3x fewer.
     max_step : float
         Largest step [s] (keeps stored trajectories fine enough to plot).
     max_points : int
@@ -46,17 +55,27 @@ class Settings:
 
     rtol: float = 1e-9
     atol: float = 1e-9
+    method: str = "auto"
     max_step: float = 2e-3
     max_points: int = 200_000
     max_velocity: float = 200.0
     singular_tol: float = 1e-6
     min_step: float = 1e-14
 
+    @property
+    def integrator(self) -> str:
+        """The integrator used: ``DP5`` or ``DOP853`` (``auto`` resolved)."""
+        if self.method != "auto":
+            return self.method
+        return "DOP853" if (self.rtol < 1e-10 or self.max_step >= 0.02) else "DP5"
+
     def __post_init__(self) -> None:
         for nm in ("rtol", "atol", "max_step", "max_velocity", "min_step"):
             v = getattr(self, nm)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
                 raise ParameterError(f"{nm} = {v!r}: must be a finite number > 0")
+        if self.method not in ("auto", "DP5", "DOP853"):
+            raise ParameterError(f"method = {self.method!r}: 'auto', 'DP5' or 'DOP853'")
         if not (self.singular_tol >= 0 and math.isfinite(self.singular_tol)):
             raise ParameterError(f"singular_tol = {self.singular_tol!r}: must be finite and >= 0")
         if isinstance(self.max_points, bool) or not isinstance(self.max_points, (int, np.integer)) \
@@ -124,7 +143,8 @@ class PhaseSimulator:
     def integrate(self, x0, t0: float, t_max: float):
         """The raw compiled call."""
         s = self.settings
-        return self.mod.simulate(x0, float(t0), float(t_max), s.rtol, s.atol, 0.0, s.max_step, self.plant.p,
+        method = 5 if s.integrator == "DP5" else 8
+        return self.mod.simulate(method, x0, float(t0), float(t_max), s.rtol, s.atol, 0.0, s.max_step, self.plant.p,
                                  self.same, self.act, self.cd, self.c, self.ground, self.gk, self.gp, self.lim,
                                  s.max_points, 64)
 

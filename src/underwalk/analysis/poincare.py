@@ -163,7 +163,8 @@ def walker_step_map(walker) -> StepMap:
     returns the post-impact, relabeled state with status ``"ok"``, or the
     step's own status (``fall``, ``lift_off``, ``impact_slip``, ...). Metrics:
     ``period`` (the step's duration) [s], ``step_length`` [m], ``speed`` [m/s],
-    ``impact_loss`` [J].
+    ``impact_loss`` [J]. Its ``rel_noise`` attribute is the walker's integrator
+    tolerance (``max(rtol, atol)``), which :func:`jacobian` uses for its step.
     """
     n = walker.plant.n
 
@@ -174,6 +175,8 @@ def walker_step_map(walker) -> StepMap:
             return np.asarray(x, dtype=float), str(res.status)
         return (np.concatenate([s.post_impact_q, s.post_impact_dq]), "ok",
                 {"period": s.duration, "step_length": s.step_length, "speed": s.speed, "impact_loss": s.impact_loss})
+    # the integrator's tolerance is the map's accuracy: jacobian() picks its difference step from it
+    step.rel_noise = float(max(walker.settings.rtol, walker.settings.atol))
     return step
 
 
@@ -280,6 +283,15 @@ class MapJacobian:
         return ev[np.argsort(-np.abs(ev), kind="stable")]
 
 
+def _noise(step, rel_noise) -> float:
+    """The map's relative accuracy: the argument, else ``step.rel_noise``, else 1e-10 (validated)."""
+    if rel_noise is None:
+        rel_noise = getattr(step, "rel_noise", 1e-10)
+    if isinstance(rel_noise, bool) or not (isinstance(rel_noise, (int, float)) and 0 < rel_noise < 1):
+        raise ParameterError(f"rel_noise = {rel_noise!r}: must be a number in (0, 1)")
+    return float(rel_noise)
+
+
 def _default_h(y: np.ndarray, method: str, rel_noise: float) -> np.ndarray:
     power = 1 / 3 if method == "central" else 1 / 2
     return rel_noise ** power * np.maximum(1.0, np.abs(y))
@@ -319,7 +331,7 @@ def _differences(F, y: np.ndarray, h: np.ndarray, method: str, f0: np.ndarray | 
     return J, "ok"
 
 
-def jacobian(step: StepMap, x, section: Section, *, method: str = "central", h=None, rel_noise: float = 1e-10,
+def jacobian(step: StepMap, x, section: Section, *, method: str = "central", h=None, rel_noise: float | None = None,
              richardson: bool = True, chart: Chart | None = None) -> MapJacobian:
     r"""Jacobian of the step map on the section, by finite differences of the map.
 
@@ -333,9 +345,11 @@ def jacobian(step: StepMap, x, section: Section, *, method: str = "central", h=N
     h : float or array_like (2n-1,), optional
         Difference steps on the section coordinates. Default
         ``rel_noise^(1/3) max(1, |y_j|)`` (central) or ``rel_noise^(1/2) max(1, |y_j|)`` (forward).
-    rel_noise : float
+    rel_noise : float, optional
         Relative accuracy of one evaluation of the step map (about the
         integrator's tolerance; round-off ``eps`` only for a closed-form map).
+        Default: the step map's ``rel_noise`` attribute if it has one
+        (:func:`walker_step_map` sets the walker's ``rtol``), else 1e-10.
     richardson : bool
         Also difference with ``2h`` and report the Richardson error estimate.
     chart : Chart, optional
@@ -365,8 +379,7 @@ def jacobian(step: StepMap, x, section: Section, *, method: str = "central", h=N
     """
     if method not in ("central", "forward"):
         raise ParameterError(f"method = {method!r}: must be 'central' or 'forward'")
-    if not (isinstance(rel_noise, (int, float)) and 0 < rel_noise < 1):
-        raise ParameterError(f"rel_noise = {rel_noise!r}: must be a number in (0, 1)")
+    rel_noise = _noise(step, rel_noise)
     x = _state(x, "x")
     chart = chart or section.chart(x)
     y = chart.reduce(x)
@@ -553,7 +566,7 @@ def _num(v):
 
 
 def fixed_point(step: StepMap, x0, section: Section, *, tol: float = 1e-10, max_iter: int = 30,
-                max_move: float = 0.5, h=None, rel_noise: float = 1e-10, with_jacobian: bool = True,
+                max_move: float = 0.5, h=None, rel_noise: float | None = None, with_jacobian: bool = True,
                 presteps: int = 1) -> FixedPoint:
     r"""Period-one gait by damped Newton on the section coordinates.
 
@@ -604,6 +617,7 @@ def fixed_point(step: StepMap, x0, section: Section, *, tol: float = 1e-10, max_
             raise ParameterError(f"{nm} = {v!r}: must be a positive number")
     if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
         raise ParameterError(f"max_iter = {max_iter!r}: must be an int >= 1")
+    rel_noise = _noise(step, rel_noise)
     x = _state(x0, "x0")
     if isinstance(presteps, bool) or not isinstance(presteps, int) or not 0 <= presteps <= 10_000:
         raise ParameterError(f"presteps = {presteps!r}: an int in 0..10000")

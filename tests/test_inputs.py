@@ -103,3 +103,80 @@ def test_custom_parts_file_builds_a_robot(tmp_path):
     assert seg.com == pytest.approx((0.1 * 0.15 + 0.2 * 0.3) / 0.3)
     links = spec.links()
     assert links[1].com == pytest.approx(0.3 - seg.com)
+
+
+# ---------------------------------------------------------------------------- issue 13: hostile input
+
+
+def test_parts_bar_must_lie_on_its_segment(tmp_path):
+    bar = '{ name = "m", mass = 1.0, position = 0.134, shape = "bar", bar_length = 50.0 }'
+    text = (BASE % bar).replace("length = 0.3\n", "length = 0.268\n").replace(
+        "position = 0.15, shape = \"bar\", bar_length = 0.3 }", "position = 0.134, shape = \"bar\", bar_length = 0.25 }")
+    with pytest.raises(ConfigError, match=r"segments.a.parts\[1\].bar_length = 50.0 m: a bar centred at 0.134 m"
+                       r" spans \[-24.866, 25.134\] m, off the segment \[0, 0.268\] m"):
+        load_parts(write(tmp_path, text))
+    load_parts(None)                       # the shipped CTU file's bars (0.25 m rods) do lie on their segments
+
+
+@pytest.mark.parametrize("extra, match", [
+    ("{ name = 'm', mass = 1%s, position = 0.1 }" % ("0" * 400), r"mass = -?<an integer of about 401 digits>: too large"),
+    ("{ name = 'm', mass = true, position = 0.1 }", r"mass = True: must be a finite number, not a bool"),
+    ("{ name = 'm', mass = nan, position = 0.1 }", r"mass = nan: must be finite"),
+    ("{ name = 3, mass = 1.0, position = 0.1 }", r"parts\[1\].name = 3: must be a string"),
+    ("{ name = 'm', mass = 1.0, position = 0.1, bar_length = 0.1 }", r"bar_length applies only to shape = 'bar'"),
+])
+def test_parts_file_types_and_huge_numbers(tmp_path, extra, match):
+    with pytest.raises(ConfigError, match=match):
+        load_parts(write(tmp_path, BASE % extra))
+
+
+def test_parts_file_links_are_bounded(tmp_path, monkeypatch):
+    chain = ", ".join(['{ segment = "a" }'] * 13)
+    text = (BASE % '{ name = "m", mass = 1.0, position = 0.1 }').replace(
+        'chain = [{ segment = "a" }, { segment = "a", reversed = true }]', f"chain = [{chain}]")
+    with pytest.raises(ConfigError, match=r"robot.chain has 13 links, which is above the bound links = 12.*"
+                       r"UNDERWALK_MAX_LINKS"):
+        load_parts(write(tmp_path, text))
+    monkeypatch.setenv("UNDERWALK_MAX_LINKS", "13")        # raised deliberately: accepted
+    assert len(load_parts(write(tmp_path, text)).chain) == 13
+
+
+def test_stop_rule_and_gains_types():
+    from underwalk.sim import Gains, StopRule
+
+    with pytest.raises(ParameterError, match=r"stop.foot_strike = 'no': must be a bool"):
+        StopRule(foot_strike="no")
+    with pytest.raises(ParameterError, match=r"stop.q1_reverse = 1: must be a bool"):
+        StopRule(q1_reverse=1)
+    with pytest.raises(ParameterError, match=r"stop.strike_distance = nan: must be finite"):
+        StopRule(strike_distance=float("nan"))
+    with pytest.raises(ParameterError, match=r"stop.strike_distance = -0.05 m: must be >= 0"):
+        StopRule(strike_distance=-0.05)
+    with pytest.raises(ParameterError, match=r"stop.hip_min = inf: must be finite"):
+        StopRule(hip_min=float("inf"))
+    with pytest.raises(ParameterError, match=r"gains.k1\[0\] = \(1\+1j\): must be a finite number, not a complex"):
+        Gains([1 + 1j], [1])
+    with pytest.raises(ParameterError, match=r"gains.k2\[0\] = True: must be a finite number, not a bool"):
+        Gains([1.0], [True])
+    with pytest.raises(ParameterError, match=r"gains.k1 = None"):
+        Gains(None, [1.0])
+    with pytest.raises(ParameterError, match=r"gains.k1\[0\] = 1e\+308 is above the bound gain = 1e\+09"):
+        Gains([1e308], [1.0])
+    s = StopRule(strike_distance=1, hip_min=0)          # integers are numbers: stored as floats
+    assert isinstance(s.strike_distance, float) and s.foot_strike is True
+
+
+def test_validation_layer_messages():
+    from underwalk import _validate as V
+
+    with pytest.raises(ParameterError, match=r"x = 'a': must be a finite number, not a str"):
+        V.number("a", "x")
+    with pytest.raises(ParameterError, match=r"x = <an integer of about 401 digits>: too large for a float"):
+        V.number(10 ** 400, "x")
+    with pytest.raises(ParameterError, match=r"x = 0.0 m: must be > 0"):
+        V.number(0.0, "x", lo=0.0, lo_open=True, unit="m")
+    with pytest.raises(ParameterError, match=r"n = 2.5: must be a whole number"):
+        V.integer(2.5, "n")
+    with pytest.raises(ParameterError, match=r"v\[1\] = \[1\]: must be a finite number, not a list"):
+        V.vector([0, [1]], "v")
+    assert V.integer(3.0, "n") == 3 and V.flag(np.bool_(True), "f") is True

@@ -51,7 +51,8 @@ def number(value, what: str, *, lo: float | None = None, hi: float | None = None
     """
     u = f" {unit}" if unit else ""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, Real):
-        kind = "a complex number" if isinstance(value, Complex) else f"a {type(value).__name__}"
+        kind = ("a bool" if isinstance(value, (bool, np.bool_)) else "a complex number" if isinstance(value, Complex)
+                else f"a {type(value).__name__}")
         raise ParameterError(f"{what} = {show(value)}: must be a finite number, not {kind}")
     try:
         v = float(value)

@@ -20,6 +20,9 @@ baseline   ``sympy.lambdify`` of the symbolic D and C dq + G (CTU parameter
 method     ``model.forward_dynamics(q, dq, tau)``: input checks + kernel.
 kernel     ``model.kernels.forward_dynamics(q, dq, u, model.p)`` from Python:
            no checks, one numba dispatch, one allocation.
+mass_bias  ``kernels.mass_bias_into`` (D and C dq + G, what a computed-torque
+           controller evaluates) in the same kind of loop, and followed by
+           ``kernels.plant_solve_into`` (the plant's Cholesky solve reusing them).
 njit loop  ``kernels.forward_dynamics_into`` called N times from an
            ``@numba.njit`` loop (q varied every call, the result accumulated,
            so nothing state-dependent is hoisted): the cost inside compiled
@@ -209,6 +212,38 @@ def njit_loop(kernels):
     return loop, empty
 
 
+def njit_loop_mass_bias(kernels, with_solve: bool):
+    """An @njit loop calling ``mass_bias_into`` (and then ``plant_solve_into``) N times, q varied each time.
+
+    ``mass_bias_into`` is what a computed-torque controller evaluates per
+    right-hand side; ``plant_solve_into`` then solves the plant with the same
+    D and h (the simulator's path when controller and plant share parameters).
+    """
+    import numba
+
+    mbi = kernels.mass_bias_into
+    psi = kernels.plant_solve_into
+
+    @numba.njit(cache=False)
+    def loop(q, dq, u, p, D, h, out, N):
+        qq = q.copy()
+        vv = dq.copy()
+        acc = 0.0
+        for k in range(N):
+            e = 1e-7 * (k & 1023)
+            for i in range(qq.size):
+                qq[i] = q[i] + e
+                vv[i] = dq[i] - e
+            mbi(qq, vv, p, D, h)
+            if with_solve:
+                psi(D, h, u, out)
+                acc += out[0] + out[3]
+            acc += D[0, 1] + h[2]
+        return acc
+
+    return loop
+
+
 def pinocchio_aba(model):
     """``pinocchio.aba`` on the same chain (chain coordinates), or None without pinocchio.
 
@@ -356,6 +391,20 @@ def run(args) -> dict:
         empty(q, dq, tau, p, out, N)
         runs.append((time.perf_counter() - t) / N)
     rows["njit_loop"]["loop_overhead"] = statistics.median(runs)
+    D, h = np.empty((4, 4)), np.empty(4)
+    for key, with_solve in (("mass_bias_loop", False), ("mass_bias_solve_loop", True)):
+        fn = njit_loop_mass_bias(kernels, with_solve)
+        fn(q, dq, tau, p, D, h, out, 10)
+        runs = []
+        for _ in range(args.repeat):
+            t = time.perf_counter()
+            fn(q, dq, tau, p, D, h, out, N)
+            runs.append((time.perf_counter() - t) / N)
+        rows[key] = {"median": statistics.median(runs), "min": min(runs), "max": max(runs),
+                     "repeat": args.repeat, "number": N}
+    kernels.mass_bias_into(q, dq, p, D, h)
+    kernels.plant_solve_into(D, h, tau, out)
+    results["agreement"]["plant_solve"] = float(np.abs(out - ref).max())
 
     if pin_parts is not None:
         pin, pm, pd = pin_parts
@@ -411,6 +460,8 @@ def print_table(info: dict, res: dict) -> None:
         "method": "model.forward_dynamics(q, dq, tau) (Python)",
         "kernel": "kernels.forward_dynamics(q, dq, u, p) (Python)",
         "njit_loop": "kernels.forward_dynamics_into in @njit loop",
+        "mass_bias_loop": "kernels.mass_bias_into in @njit loop",
+        "mass_bias_solve_loop": "mass_bias_into + plant_solve_into, @njit loop",
         "pinocchio": "pinocchio.aba (Python, reference)",
     }
     rows = res["rows"]

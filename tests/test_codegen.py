@@ -314,3 +314,21 @@ def test_cache_dir_that_is_a_file_is_bypassed_and_reported(built_cache, tmp_path
     assert main(["cache", "clear"]) == 2
     assert "not a directory" in capsys.readouterr().err
     assert f.read_text() == "I am a file\n"
+
+
+def test_plant_solve_and_mass_bias_kernels_agree_with_the_model():
+    """The compiled-code kernels: mass_bias_into = (D, C dq + G); plant_solve_into solves D a = B u - h."""
+    model = uw.robots.four_link_ctu()
+    k, p, B = model.kernels, model.p, model.input_matrix()
+    rng = np.random.default_rng(21)
+    D, h, a = np.empty((4, 4)), np.empty(4), np.empty(4)
+    for _ in range(50):
+        q, dq, u = rng.uniform(-np.pi, np.pi, 4), rng.uniform(-8, 8, 4), rng.uniform(-3, 3, 3)
+        k.mass_bias_into(q, dq, p, D, h)
+        assert np.array_equal(D, model.mass_matrix(q)) and np.array_equal(D, D.T)
+        np.testing.assert_allclose(h, model.bias(q, dq), rtol=0, atol=1e-13 * max(1.0, np.abs(h).max()))
+        k.plant_solve_into(D, h, u, a)
+        # Cholesky of a 4x4 with cond(D) < 1e3: residual ~ cond * eps * |B u - h|
+        assert np.abs(D @ a + h - B @ u).max() < 1e-11 * max(1.0, np.abs(h).max())
+        # forward_dynamics solves in the absolute angles: the same answer to round-off
+        np.testing.assert_allclose(a, model.forward_dynamics(q, dq, u), rtol=0, atol=1e-11 * max(1.0, np.abs(a).max()))

@@ -39,6 +39,7 @@ Generated kernels (all arrays float64, ``p`` the packed parameter vector):
 ``mass_bias_into(q, dq, p, D, h)``             fills D (n, n) and h = C dq + G (n,)
 ``forward_dynamics(q, dq, u, p)``              ddq = D^-1 (B u - h), (n,)
 ``forward_dynamics_into(q, dq, u, p, out)``    same, into ``out``; no allocation
+``plant_solve_into(D, h, u, out)``             out = D^-1 (B u - h) for D, h already evaluated
 ``kinetic_energy(q, dq, p)``                   K, scalar
 ``potential_energy(q, p)``                     P, scalar
 ``joint_positions(q, p)``                      p_0..p_n, (n+1, 2)
@@ -361,6 +362,11 @@ def generate_source(order: tuple[int, ...], actuated: tuple[bool, ...]) -> str:
                      + [f"h = np.empty({n})"] + G.robot_vector("h", "ht"), "h")
     src += _function("mass_bias_into", ["q", "dq", "p", "D", "h"], G.mass_bias_body(), inline=True)
     src += _function("forward_dynamics_into", ["q", "dq", "u", "p", "out"], G.forward_body(), inline=True)
+    # the plant's solve when D and h are already evaluated (the controller's): robot coordinates
+    ps = [f"f_{a} = " + (f"u[{G.act.index(a)}] - h[{a}]" if a in G.act else f"-h[{a}]") for a in range(n)]
+    ps += G.cholesky(lambda i, j: f"D[{i}, {j}]", lambda i: f"f_{i}", "x")
+    ps += [f"out[{a}] = x_{a}" for a in range(n)]
+    src += _function("plant_solve_into", ["D", "h", "u", "out"], ps, inline=True)
     src += _function("forward_dynamics", ["q", "dq", "u", "p"],
                      [f"out = np.empty({n})", "forward_dynamics_into(q, dq, u, p, out)"], "out")
     kin = " + ".join([f"M_{j}*w_{j}*w_{j}" for j in range(n)]

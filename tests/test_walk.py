@@ -212,3 +212,17 @@ def test_dop853_and_dp5_converge_to_the_same_strike(ctu):
     # without a step cap DOP853 needs fewer evaluations at rtol 1e-9 (measured 460 against 727)
     assert t_end("DOP853", 1e-9)[1] < t_end("DP5", 1e-9)[1]
     assert Settings().integrator == "DP5" and Settings(rtol=1e-11, atol=1e-11).integrator == "DOP853"
+
+
+def test_thesis_walks_section_is_consistent():
+    # the stance checks only ever end a walk earlier on the same trajectory: never more steps with them
+    from underwalk.report.walking import thesis_walks
+
+    rows = thesis_walks(steps=4)
+    assert len(rows) == 3 * 4 * 2 * 2
+    by = {}
+    for r in rows:
+        assert r["status"] in uw.sim.STATUSES or r["status"] == "completed"
+        assert 0 <= r["steps"] <= 4 and r["message"]
+        by.setdefault((r["scenario"], r["dq1"], r["gain"]), {})[r["stance_checks"]] = r["steps"]
+    assert all(v[True] <= v[False] for v in by.values())

@@ -21,7 +21,7 @@ from ..model.dynamics import _vec
 from .compiled import phase_module
 from .guards import EVENT_NAMES, STATUS_CODES, guard_table
 
-__all__ = ["PhaseSimulator", "PhaseRun", "Settings"]
+__all__ = ["PhaseSimulator", "PhaseRun", "Settings", "phase_message"]
 
 
 @dataclass(frozen=True)
@@ -164,3 +164,28 @@ class PhaseSimulator:
         if code == 8:
             stats["step_limit"] = True
         return PhaseRun(T, Xs.T.copy(), U, E, dE, den, A, events, STATUS_CODES[code], code, stats)
+
+
+def phase_message(run: PhaseRun, settings: Settings) -> str:
+    """A sentence saying why a phase ended (which guard, which bound, what went non-finite)."""
+    t = float(run.t[-1])
+    last = run.events[-1][0] if run.events else ""
+    x = run.x[:, -1]
+    n = x.size // 2
+    vmax = float(np.abs(x[n:]).max()) if np.all(np.isfinite(x)) else math.inf
+    texts = {
+        "foot_strike": f"foot strike at t = {t:.6f} s",
+        "phase_end": f"the phase variable reached its end at t = {t:.6f} s",
+        "scuff": f"the swing foot went below the ground before the strike window at t = {t:.6f} s",
+        "fall": (f"fell at t = {t:.6f} s: " + ("the hip dropped below its minimum height" if last == "fall_hip"
+                                               else "the phase variable turned back")),
+        "time_limit": f"the time limit was reached at t = {t:.6f} s before the step ended",
+        "singular": f"the controller became singular (decoupling term ~ 0) at t = {t:.6f} s",
+    }
+    if run.status in texts:
+        return texts[run.status]
+    why = {8: f"the bound of {settings.max_points} integrator steps was used up",
+           9: "the controller's torques became non-finite (overflow)",
+           10: "the step size collapsed below the minimal step",
+           11: f"max |dq| = {vmax:.4g} rad/s exceeded max_velocity = {settings.max_velocity:g}"}.get(run.code, "")
+    return f"diverged at t = {t:.6f} s: {why}" if why else f"{run.status} at t = {t:.6f} s"

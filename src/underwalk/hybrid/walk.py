@@ -26,7 +26,7 @@ from ..errors import ParameterError
 from ..model import contact
 from ..model.dynamics import _vec
 from .guards import stop_guards
-from .phase import PhaseSimulator, Settings
+from .phase import PhaseSimulator, Settings, phase_message
 
 __all__ = ["Walker", "WalkStep", "WalkResult", "walk", "ground_reaction_along"]
 
@@ -319,7 +319,7 @@ class Walker:
                 else:
                     post_q, post_dq = contact.relabel(model, pre_q, res.dq)
             elif not msg:
-                msg = f"step {k}: {st} at t = {float(t[-1]):.6f} s"
+                msg = f"step {k}: {phase_message(run, self.settings)}"
             speed = length / dur if (dur > 0 and math.isfinite(length)) else math.nan
             cot = work / (self.total_mass * model.params.gravity * length) if length and length > 0 else math.nan
             out_steps.append(WalkStep(k, st, msg, float(t[0]), dur, length, speed, pre_q, pre_dq, post_q, post_dq,

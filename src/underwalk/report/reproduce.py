@@ -423,9 +423,14 @@ def reproduce(out_dir="report", resume: bool = True, animation: bool = True, log
     log("embedding and comparison (thesis 4.1.2, 4.3) ...")
     _embedding_sections(doc, figs, log)
 
+    from .walking import add_walking_section
+
+    add_walking_section(doc, log)
+
     doc.h(2, "How to rerun")
     doc.code("underwalk reproduce --out report\nunderwalk simulate thesis-lagrange4 --dq1 1.5 --gain 100 --out run --json\n"
-             "underwalk simulate thesis-embedding --json --out run-embedding\nunderwalk compare --out compare")
+             "underwalk simulate thesis-embedding --json --out run-embedding\nunderwalk compare --out compare\n"
+             "underwalk walk thesis-lagrange4 --steps 20 --json")
     total = time.perf_counter() - t0
     doc.p(f"Whole reproduction: {total:.1f} s.")
     atomic_write(out / "report.md", doc.markdown())

@@ -134,7 +134,7 @@ def _plant_from(D, h, act, tau, L, f, acc):
         acc[i] = s / L[i, i]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def rhs(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, out):
     """x' = f(t, x) of the closed loop; returns the controller's health number r.
 

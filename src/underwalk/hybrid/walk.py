@@ -31,31 +31,34 @@ from .phase import PhaseSimulator, Settings, phase_message
 __all__ = ["Walker", "WalkStep", "WalkResult", "walk", "ground_reaction_along"]
 
 
-def ground_reaction_along(model, q, dq, ddq, slope: float = 0.0) -> np.ndarray:
+def _reaction_weights(model):
+    """Constants of :func:`ground_reaction_along`: chain order, link weights, total weight."""
+    params = model.params
+    L = np.array([lk.length for lk in params.links])
+    m = np.array([lk.mass for lk in params.links])
+    c = np.array([lk.com for lk in params.links])
+    inv = np.argsort(np.asarray(model.coords.order))   # chain index j -> robot index: theta[j] = q[inv[j]]
+    # sum_i m_i a_ci = sum_k (l_k sum_{i>k} m_i + m_k c_k) (d^2 e_k / dt^2): the weight of each link's e_k
+    tail = np.cumsum(m[::-1])[::-1]
+    return inv, L * (tail - m) + m * c, float(m.sum() * params.gravity)
+
+
+def ground_reaction_along(model, q, dq, ddq, slope: float = 0.0, _weights=None) -> np.ndarray:
     """Stance-foot ground reaction ``(tangential, normal)`` (2, N) [N] at N states at once.
 
     Newton: ``F = M (a_G + g e_y)`` with the centre-of-mass acceleration from the chain
     kinematics (the vectorized form of :func:`underwalk.model.contact.ground_reaction`).
     q, dq, ddq: (n, N) robot coordinates.
     """
-    params = model.params
-    L = np.array([lk.length for lk in params.links])
-    m = np.array([lk.mass for lk in params.links])
-    c = np.array([lk.com for lk in params.links])
-    order = np.asarray(model.coords.order)
-    inv = np.argsort(order)       # chain index j -> robot index: theta[j] = q[inv[j]]
+    inv, w, weight = _weights or _reaction_weights(model)
     phi = np.cumsum(q[inv], axis=0)
     dphi = np.cumsum(dq[inv], axis=0)
     ddphi = np.cumsum(ddq[inv], axis=0)
     s, co = np.sin(phi), np.cos(phi)
+    dphi2 = dphi * dphi
     # d^2 e_k/dt^2 with e = (sin, cos): (cos ddphi - sin dphi^2, -sin ddphi - cos dphi^2)
-    ax = co * ddphi - s * dphi ** 2
-    ay = -s * ddphi - co * dphi ** 2
-    # COM i: sum_{k<i} l_k e_k + c_i e_i -> weights of each link's e_k in the total mass-weighted sum
-    tail = np.cumsum(m[::-1])[::-1]                  # sum_{i>=k} m_i
-    w = L * (tail - m) + m * c                        # sum_{i>k} m_i l_k + m_k c_k
-    Fx = w @ ax
-    Fy = w @ ay + m.sum() * params.gravity
+    Fx = w @ (co * ddphi - s * dphi2)
+    Fy = w @ (-s * ddphi - co * dphi2) + weight
     cg, sg = math.cos(slope), math.sin(slope)
     return np.stack((Fx * cg - Fy * sg, Fx * sg + Fy * cg))
 
@@ -243,6 +246,7 @@ class Walker:
         self.slope, self.mu, self.t_max, self.check_stance = float(slope), float(mu), float(t_max), check_stance
         self.phase = PhaseSimulator(plant, controller, stop_guards(plant, stop), self.settings, slope=slope)
         self.total_mass = float(sum(lk.mass for lk in plant.params.links))
+        self._weights = _reaction_weights(plant)
 
     def run(self, q0, dq0, steps: int) -> WalkResult:
         """Walk ``steps`` steps from ``(q0, dq0)`` (robot coordinates of the first stance leg)."""
@@ -265,7 +269,7 @@ class Walker:
             cut = npts
             fn_min, fr_max = math.nan, math.nan
             if self.check_stance and npts:
-                F = ground_reaction_along(model, run.x[:n], run.x[n:], run.ddq, self.slope)
+                F = ground_reaction_along(model, run.x[:n], run.x[n:], run.ddq, self.slope, self._weights)
                 fn_min = float(F[1].min())
                 with np.errstate(divide="ignore", invalid="ignore"):
                     ratio = np.abs(F[0]) / F[1]

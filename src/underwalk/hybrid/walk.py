@@ -228,10 +228,15 @@ class Walker:
         Time limit of one step [s].
     check_stance : bool
         Judge the stance ground reaction (``lift_off``, ``slip``).
+    phase : object, optional
+        What runs each step's continuous phase: anything with
+        ``run(q0, dq0, t_max, t0) -> PhaseRun`` (default: a :class:`PhaseSimulator`
+        of ``plant``, ``controller``, the stop rule's guards, ``settings`` and ``slope``;
+        a sampled-data loop plugs in here).
     """
 
     def __init__(self, plant, controller, stop, settings: Settings | None = None, *, slope: float = 0.0,
-                 mu: float = math.inf, t_max: float = 2.0, check_stance: bool = True):
+                 mu: float = math.inf, t_max: float = 2.0, check_stance: bool = True, phase=None):
         if not stop.foot_strike:
             raise ParameterError("walking needs stop.foot_strike = true (each step ends at a foot strike)")
         if not (mu > 0):
@@ -244,7 +249,8 @@ class Walker:
         self.settings = settings or Settings(max_velocity=float(stop.max_velocity),
                                              singular_tol=float(stop.singular_tol))
         self.slope, self.mu, self.t_max, self.check_stance = float(slope), float(mu), float(t_max), check_stance
-        self.phase = PhaseSimulator(plant, controller, stop_guards(plant, stop), self.settings, slope=slope)
+        self.phase = phase if phase is not None else PhaseSimulator(plant, controller, stop_guards(plant, stop),
+                                                                    self.settings, slope=slope)
         self.total_mass = float(sum(lk.mass for lk in plant.params.links))
         self._weights = _reaction_weights(plant)
 

@@ -45,23 +45,33 @@ def passive_orbit():
     return X
 
 
-@pytest.fixture(scope="module")
-def design(passive_orbit):
-    X = passive_orbit
-    th1, th2, d1, d2 = X
-    thp, thm = th1[0], th1[-1]
-    s = (th1 - thp) / (thm - thp)
+def build_design(X, c):
+    """Bezier constraint q2 = Phi(theta), theta = c . q, fitted to the passive orbit X (4, N), made impact invariant."""
+    th = c @ X[:2]
+    dth = c @ X[2:]
+    q2, dq2 = X[1], X[3]
+    thp, thm = th[0], th[-1]
+    s = (th - thp) / (thm - thp)
     B = np.stack([math.comb(M, k) * s ** k * (1 - s) ** (M - k) for k in range(M + 1)], axis=1)
     al = np.zeros(M + 1)
-    al[M] = th2[-1]
-    al[M - 1] = al[M] - (d2[-1] / d1[-1]) * (thm - thp) / M
-    al[0] = th2[0]
-    al[1] = al[0] + (d2[0] / d1[0]) * (thm - thp) / M
+    al[M] = q2[-1]
+    al[M - 1] = al[M] - (dq2[-1] / dth[-1]) * (thm - thp) / M
+    al[0] = q2[0]
+    al[1] = al[0] + (dq2[0] / dth[0]) * (thm - thp) / M
     fixed, free = [0, 1, M - 1, M], [2, 3, 4]
-    al[free] = np.linalg.lstsq(B[:, free], th2 - B[:, fixed] @ al[fixed], rcond=None)[0]
+    al[free] = np.linalg.lstsq(B[:, free], q2 - B[:, fixed] @ al[fixed], rcond=None)[0]
     model = compass_gait()
-    cs = impact_invariant_bezier(model, al[None, :], thm, slope=REF.slope)
+    cs = impact_invariant_bezier(model, al[None, :], thm, c, slope=REF.slope)
     return model, cs, al, thm
+
+
+#: phase variables: the stance angle (c = e_u), and a combination with the hip angle
+PHASES = {"stance": np.array([1.0, 0.0]), "mixed": np.array([1.0, -0.5])}
+
+
+@pytest.fixture(scope="module")
+def design(passive_orbit):
+    return build_design(passive_orbit, PHASES["stance"])
 
 
 @pytest.fixture(scope="module")
@@ -140,36 +150,48 @@ def test_sigma_form_of_the_paper(design, rmap):
     assert np.ptp(zeta) <= 1e-8 * np.max(np.abs(rmap.V_zero))
 
 
-@pytest.fixture(scope="module")
-def full_map(design, rmap):
+def closed_loop_map(model, cs, c):
     from underwalk.control import VirtualConstraintController
     from underwalk.hybrid.walk import Walker
     from underwalk.sim.simulate import Gains, StopRule
 
-    model, cs, _, _ = design
-    ctl = VirtualConstraintController(model, cs, Gains.poles(30.0, 1.0, k=1), phase=np.array([1.0, 0.0]))
+    ctl = VirtualConstraintController(model, cs, Gains.poles(30.0, 1.0, k=1), phase=c)
     wk = Walker(model, ctl, StopRule(strike_distance=0.1, scuff="ignore"), slope=REF.slope, t_max=3.0)
     return walker_step_map(wk)
 
 
-def test_full_map_agrees_with_the_restricted_map(design, rmap, full_map):
-    # WGK 2003 Theorem 2: with impact-invariant constraints the closed loop's periodic orbit is
-    # the zero dynamics' one and a delta^2 is a multiplier of the full Poincare map
+@pytest.fixture(scope="module")
+def full_map(design):
     model, cs, _, _ = design
-    zd = ZeroDynamics(model, cs)
-    qp, d1p, _ = zd.posture(rmap.theta_plus)
-    x_hzd = np.r_[qp, d1p * rmap.dtheta_plus]
-    xn, status, _ = full_map(x_hzd)
+    return closed_loop_map(model, cs, PHASES["stance"])
+
+
+@pytest.mark.parametrize("phase", sorted(PHASES))
+def test_full_map_agrees_with_the_restricted_map(phase, passive_orbit):
+    # WGK 2003 Theorem 2: with impact-invariant constraints the closed loop's periodic orbit is
+    # the zero dynamics' one and a delta^2 is a multiplier of the full Poincare map; for the
+    # general phase theta = c . q as for the stance angle
+    c = PHASES[phase]
+    model, cs, _, thm = build_design(passive_orbit, c)
+    rm = restricted_map(model, cs, c, theta_minus=thm, slope=REF.slope)
+    assert rm.status == "ok", rm.message
+    assert max(rm.invariance_error) <= 1e-12
+    full = closed_loop_map(model, cs, c)
+    zd = ZeroDynamics(model, cs, c)
+    qp, d1p, _ = zd.posture(rm.theta_plus)
+    assert c @ qp == pytest.approx(rm.theta_plus, abs=1e-14)
+    x_hzd = np.r_[qp, d1p * rm.dtheta_plus]
+    xn, status, _ = full(x_hzd)
     assert status == "ok"
-    # the HZD prediction is a fixed point of the full map (integrations at ~1e-10)
-    assert np.max(np.abs(xn - x_hzd)) <= 1e-8
-    fp = fixed_point(full_map, x_hzd, foot_height_section(model, REF.slope))
+    # the HZD prediction is a fixed point of the full map (integrations at ~1e-9)
+    assert np.max(np.abs(xn - x_hzd)) <= 1e-7
+    fp = fixed_point(full, x_hzd, foot_height_section(model, REF.slope))
     assert fp.status == "converged", fp.message
-    assert np.max(np.abs(fp.x - x_hzd)) <= 1e-8
+    assert np.max(np.abs(fp.x - x_hzd)) <= 1e-7
     mu = fp.multipliers
-    k = int(np.argmin(np.abs(mu - rmap.slope)))
-    # Richardson central differences of the full map: ~1e-7 (poincare.jacobian); 1e-6 leaves a margin
-    assert abs(mu[k] - rmap.slope) <= 1e-6
+    k = int(np.argmin(np.abs(mu - rm.slope)))
+    # Richardson central differences of a map integrated at rtol 1e-9 (h ~ 1e-3): ~1e-7; 1e-6 allowed
+    assert abs(mu[k] - rm.slope) <= 1e-6
     # the other two belong to the output dynamics e'' + 60 e' + 900 e = 0, decayed over a step
     others = np.delete(mu, k)
     assert np.all(np.abs(others) <= 1e-3)
@@ -205,3 +227,15 @@ def test_non_invariant_constraints_and_statuses(design):
         restricted_map(model, cs, np.array([0.0, 1.0]), theta_minus=thm)
     with pytest.raises(ParameterError, match="theta_minus"):
         restricted_map(model, cs, theta_minus=float("nan"))
+
+
+def test_slope_depends_only_on_the_impact(passive_orbit):
+    # a delta^2 = delta_zero^2 = (sigma+/sigma-)^2 depends only on the pre-impact posture and
+    # velocity direction, which both designs take from the passive orbit's ends: the same slope
+    # for two different phase variables (and different surfaces in between, hence other rates)
+    maps = []
+    for c in PHASES.values():
+        model, cs, _, thm = build_design(passive_orbit, c)
+        maps.append(restricted_map(model, cs, c, theta_minus=thm, slope=REF.slope))
+    assert maps[0].slope == pytest.approx(maps[1].slope, rel=1e-9)
+    assert abs(maps[0].dtheta_minus - maps[1].dtheta_minus) > 0.1

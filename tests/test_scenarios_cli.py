@@ -230,3 +230,223 @@ def test_command_registry_catches_a_missing_module():
     helptext = cli_main.build_parser().format_help()
     for name in cli_main.COMMANDS:                               # and each registered a subcommand
         assert name.replace("_", "-") in helptext
+
+
+# ---------------------------------------------------------------------------- issue 13: hostile input
+
+L4 = load_scenario("thesis-lagrange4").to_toml()
+
+
+def _err(capsys):
+    """stderr of the last command: exactly one line, no traceback."""
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and err.count("\n") == 1, err
+    return err
+
+
+@pytest.mark.parametrize("make, match", [
+    (lambda p: p.mkdir(), "is a directory, not a scenario file"),
+    (lambda p: p.write_bytes(bytes(range(256))), "holds NUL bytes"),
+    (lambda p: p.write_text(L4, encoding="utf-16"), "holds NUL bytes"),
+    (lambda p: p.write_bytes(b"[scenario]\nname = '\xff\xfe'\n"), "is not UTF-8 text"),
+    (lambda p: (p.with_name("b").symlink_to(p), p.symlink_to(p.with_name("b"))), "Too many levels of symbolic links"),
+    (lambda p: __import__("os").mkfifo(p), "is a FIFO, not a regular scenario file"),
+    (lambda p: p.write_text("[initial]\nq = " + "[" * 50_000 + "]" * 50_000 + "\n"), "nested too deeply"),
+    (lambda p: p.write_text(L4.replace("gain = 100.0", "gain = 1" + "0" * 400)),
+     r"control.gain = <an integer of about 401 digits>: too large for a float"),
+    (lambda p: p.write_text("x" * (1 << 20) + "\n"), r"has 1048577 bytes, more than the bound of 1048576"),
+])
+def test_unreadable_scenario_files_one_line(tmp_path, capsys, make, match):
+    p = tmp_path / "s.toml"
+    make(p)
+    assert main(["simulate", str(p)]) == 2
+    err = _err(capsys)
+    assert str(p) in err
+    assert __import__("re").search(match, err), err
+
+
+def test_device_is_not_read(capsys):
+    assert main(["simulate", "/dev/zero"]) == 2
+    assert "/dev/zero: is a device" in _err(capsys)
+
+
+@pytest.mark.parametrize("edit, match", [
+    (lambda t: t[:t.index("[initial]")] + t[t.index("[control]"):], r"\[initial\] is missing"),
+    (lambda t: t.replace("gain = 100.0", "gain = 100.0\nomega = 20.0"), "control.omega conflicts with control.gain"),
+    (lambda t: t.replace("gain = 100.0", "zeta = 0.5"), "control.zeta = 0.5 is given without control.omega"),
+    (lambda t: t.replace("gain = 100.0", "k1 = [100.0]"), "control.k1 is given without control.k2"),
+    (lambda t: t + '\n[constraints.q2]\nkind = "constant"\nvalue = 3.0\n',
+     r"constraints.preset conflicts with the table \[constraints.q2\]"),
+    (lambda t: t.replace('preset = "lagrange4"', "") + '\n[constraints.q2]\nkind = "lagrange"\n',
+     r"constraints.q2.points is missing"),
+    (lambda t: t.replace("strike_distance = 0.05", "strike_distance = -0.05"), r"stop.strike_distance = -0.05 m"),
+    (lambda t: t.replace("strike_distance = 0.05", "strike_distance = nan"), r"stop.strike_distance = nan"),
+    (lambda t: t.replace("foot_strike = true", 'foot_strike = "no"'), r"stop.foot_strike = 'no': must be a bool"),
+    (lambda t: t.replace("t_max = 0.25", "t_max = 0.25\nmax_step = 1e-300"), r"needs at least 2.5e\+299 steps"),
+    (lambda t: t.replace("t_max = 0.25", "t_max = 0.25\nrtol = 1e-300"), r"run.rtol = 1e-300: must be >= 2.2"),
+    (lambda t: t.replace("gain = 100.0", "gain = 1e308"), r"control.gain = 1e\+308 is above the bound gain"),
+    (lambda t: t.replace("1.5,", "1e308,", 1), r"initial.dq\[0\] = 1e\+308 rad/s is above stop.max_velocity"),
+])
+def test_meaningless_scenarios_are_errors(tmp_path, capsys, edit, match):
+    p = tmp_path / "s.toml"
+    p.write_text(edit(L4))
+    assert main(["simulate", str(p)]) == 2
+    err = _err(capsys)
+    assert str(p) in err and __import__("re").search(match, err), err
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--zeta", "0.5"], "--zeta = 0.5 is given without --omega"),
+    (["--omega", "60", "--gain", "100"], "--omega conflicts with --gain"),
+    (["--repeat", "1000000000000"], r"--repeat = 1000000000000 is above the bound repeat = 10000.*UNDERWALK_MAX_REPEAT"),
+    (["--repeat", "10**12"], r"argument --repeat: invalid int value: '10\*\*12'"),
+    (["--repeat", "0"], "--repeat = 0: must be >= 1"),
+    (["--dq1", "nan"], "--dq1 = nan: must be finite"),
+    (["--gain", "1e308"], r"--gain = 1e\+308 is above the bound gain"),
+    (["--t-max", "-1"], r"--t-max = -1.0 s: must be > 0"),
+    (["--no-figures"], "--no-figures applies only with --out"),
+])
+def test_cli_conflicts_and_bounds(capsys, argv, match):
+    assert main(["simulate", "thesis-lagrange4", *argv]) == 2
+    assert __import__("re").search(match, _err(capsys))
+
+
+def test_cli_embedding_rejects_three_constraint_options(capsys):
+    assert main(["simulate", "thesis-embedding", "--omega", "60"]) == 2
+    assert "--omega does not apply to" in _err(capsys)
+    assert main(["sweep", "thesis-embedding", "--gain", "100,200"]) == 2
+    assert "--gain does not apply to" in _err(capsys)
+
+
+def test_negative_values_need_no_equals_sign(capsys):
+    assert main(["simulate", "thesis-lagrange4", "--dq1", "-0.3", "--t-max", "0.01", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["label"] == "thesis-lagrange4 dq1=-0.3 gain=100"
+
+
+@pytest.mark.parametrize("values, match", [
+    ("0:1:1e-300", r"--dq1 = '0:1:1e-300' with 1e\+300 values is above the bound sweep_runs = 10000"),
+    ("0:1e9:1", r"with 1e\+09 values is above the bound sweep_runs"),
+    ("0:1:0", "START:STOP:STEP with STEP > 0"),
+    ("1:0:0.1", "START <= STOP"),
+    ("0:inf:1", "START:STOP:STEP"),
+    ("1,nan", "give numbers separated by commas"),
+    ("__import__('os')", "give numbers separated by commas"),
+])
+def test_sweep_values_bounded_before_anything_runs(tmp_path, capsys, values, match):
+    assert main(["sweep", "thesis-lagrange4", "--dq1", values, "--out", str(tmp_path / "sw")]) == 2
+    assert __import__("re").search(match, _err(capsys))
+    assert not (tmp_path / "sw").exists()                  # nothing was started
+
+
+def test_help_has_no_markup(capsys):
+    from underwalk.cli.main import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    for name in [None, *sub.choices]:
+        assert main(["--help"] if name is None else [name, "--help"]) == 0
+        text = capsys.readouterr().out
+        assert "usage:" in text
+        for markup in ("``", ":data:", ":func:", ":class:", ":mod:", ":meth:"):
+            assert markup not in text, (name, markup)
+
+
+def _a_file(p):
+    p.write_text("x")
+    return p
+
+
+def _under_a_file(p):
+    _a_file(p)
+    return p / "sub"
+
+
+@pytest.mark.parametrize("make, match", [
+    (_a_file, "exists and is not a directory"),
+    (_under_a_file, "Not a directory"),
+    (lambda p: p / "/".join(["d" * 200] * 25), "the path is too long"),
+])
+def test_out_checked_before_any_work(tmp_path, capsys, monkeypatch, make, match):
+    from underwalk.sim.scenario import Scenario
+
+    def no_work(*a, **k):
+        raise AssertionError("the simulation ran before --out was checked")
+
+    monkeypatch.setattr(Scenario, "prepare", no_work)
+    out = make(tmp_path / "o")
+    for cmd in (["simulate", "thesis-lagrange4"], ["sweep", "thesis-lagrange4", "--dq1", "1"]):
+        assert main([*cmd, "--out", str(out)]) == 2
+        assert match in _err(capsys)
+
+
+def test_sweep_reports_foreign_files_and_never_truncates_the_table(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "sw"
+    args = ["sweep", "thesis-lagrange4", "--dq1", "1,1.5", "--t-max", "0.05", "--out", str(out)]
+    assert main(args) == 0
+    table = (out / "sweep.csv").read_text()
+    runs = sorted((out / "runs").glob("*.json"))
+    runs[0].write_text("[1, 2, 3]")                                  # valid JSON, wrong shape
+    runs[1].write_text('{"summary": {"status": "flying"}}')
+    capsys.readouterr()
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "not a stored run of underwalk (holds a list, not a table); recomputing it" in text
+    assert "summary.message = None is not a text); recomputing it" in text
+    assert "resumed" not in text
+    assert (out / "sweep.csv").read_text() == table                  # same numbers again
+    # a sweep that fails half way leaves the table as it was
+    import importlib
+
+    R = importlib.import_module("underwalk.report.reproduce")
+
+    calls = []
+
+    def failing(self):
+        calls.append(self)
+        raise RuntimeError("stop here")
+
+    monkeypatch.setattr(R.RunSpec, "run", failing)
+    assert main(["sweep", "thesis-lagrange4", "--dq1", "0.5", "--t-max", "0.05", "--out", str(out), "--fresh"]) == 3
+    assert calls and (out / "sweep.csv").read_text() == table
+    assert not list(out.glob(".*.tmp")) and not list((out / "runs").glob(".*.tmp"))
+
+
+def test_resume_key_covers_robot_parts_and_constraints(tmp_path, monkeypatch):
+    from underwalk.report import runs
+    from underwalk.report.reproduce import RunSpec
+    from underwalk.robots import parts
+
+    p = tmp_path / "s.toml"
+    p.write_text(L4)
+    spec = RunSpec(str(p), 1.5, 100.0)
+    k0 = spec.key()
+    assert RunSpec(str(p), 1.5, 100.0).key() == k0                    # deterministic
+    p.write_text(L4.replace('robot = "four-link-ctu"', 'robot = "four-link-ideal"'))
+    k_robot = spec.key()
+    p.write_text(L4.replace('preset = "lagrange4"', 'preset = "lagrange"'))
+    k_cons = spec.key()
+    p.write_text(L4 + "\n# a comment changes no value\n")
+    assert spec.key() == k0
+    edited = tmp_path / "ctu.toml"
+    edited.write_text(parts.ctu_parts_path().read_text().replace("mass = 0.151", "mass = 0.251"))
+    monkeypatch.setattr(parts, "ctu_parts_path", lambda: edited)
+    runs._FINGERPRINTS.clear()
+    k_parts = spec.key()
+    assert len({k0, k_robot, k_cons, k_parts}) == 4
+
+
+def test_concurrent_sweeps_into_one_folder_keep_every_row(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    out = tmp_path / "sw"
+    env = dict(os.environ)
+    cmd = [sys.executable, "-m", "underwalk", "sweep", "thesis-lagrange4", "--t-max", "0.05", "--out", str(out)]
+    procs = [subprocess.Popen([*cmd, "--dq1", v], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+             for v in ("0.5,1.0,1.5", "0.6,1.1,1.6")]
+    results = [p.communicate(timeout=300) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], results
+    rows = (out / "sweep.csv").read_text().splitlines()
+    assert len(rows) == 7                                             # header + 3 + 3: nobody's rows lost
+    assert sorted(r.split(",")[0] for r in rows[1:]) == ["0.5", "0.6", "1.0", "1.1", "1.5", "1.6"]

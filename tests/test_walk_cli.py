@@ -58,3 +58,13 @@ def test_bifurcation_files(tmp_path, capsys):
     d = json.loads((tmp_path / "bifurcation.json").read_text())
     assert d["params"] == [0.05, 0.06] and len(d["values"]) == 2 and len(d["values"][0]) == 3
     assert (tmp_path / "bifurcation.png").exists()
+
+
+def test_gait_basin(tmp_path, capsys):
+    assert main(["gait", "compass-gait", "--basin", "3", "--basin-span", "0.05", "--basin-steps", "3", "--json",
+                 "--out", str(tmp_path)]) == 0
+    d = _json(capsys)
+    # a 3x3 box of +-0.05 rad/s around a stable gait whose basin is about +-0.1 rad/s wide in dq1 (docs): the
+    # centre walks, so at least one of nine starts walks all its steps
+    assert d["basin"]["fraction_walked"] >= 1 / 9 and d["basin"]["steps"] == 3
+    assert (tmp_path / "basin.png").exists()

@@ -104,6 +104,18 @@ def find_gait(sc, *, tol: float = 1e-10, max_iter: int = 30, slope: float | None
     return fixed_point(walker_step_map(w), x0, foot_height_section(w.plant, w.slope), tol=tol, max_iter=max_iter)
 
 
+def gait_basin(sc, fp, *, grid: int = 11, span: float = 0.5, steps: int = 20, **overrides):
+    """Basin of attraction of the gait ``fp`` of scenario ``sc``: a ``grid x grid`` box of perturbations of the
+    two post-impact joint velocities (``+-span`` rad/s), each walked ``steps`` steps."""
+    from .analysis import basin, foot_height_section, walker_step_map
+
+    w = walker_from_scenario(sc, steps=1, **overrides).walker
+    n = w.plant.n
+    names = w.plant.coords.names
+    return basin(walker_step_map(w), fp, foot_height_section(w.plant, w.slope), (n, n + 1), (span, span),
+                 (grid, grid), steps=steps, names=(f"d{names[0]} [rad/s]", f"d{names[1]} [rad/s]"))
+
+
 #: parameters ``underwalk bifurcation`` can sweep, and what they override
 BIFURCATION_PARAMS = ("slope", "mu", "dq1", "gain")
 

@@ -8,6 +8,7 @@ __all__ = ["register"]
 
 
 def _gait(args) -> int:
+    from .. import _validate as V
     from ..sim.io import atomic_write, prepare_out_dir, to_jsonable
     from ..sim.scenario import load_scenario
     from ..walking import find_gait
@@ -17,11 +18,23 @@ def _gait(args) -> int:
     fp = find_gait(sc, tol=args.tol, max_iter=args.max_iter, slope=args.slope, dq1=args.dq1, gain=args.gain)
     d = fp.as_dict()
     d["scenario"] = sc.name
+    if args.basin and fp.converged:
+        from ..walking import gait_basin
+
+        b = gait_basin(sc, fp, grid=V.integer(args.basin, "--basin", lo=2, hi=41),
+                       span=V.number(args.basin_span, "--basin-span", lo=0.0, lo_open=True, hi=5.0, unit="rad/s"),
+                       steps=V.integer(args.basin_steps, "--basin-steps", lo=1, hi=1000), slope=args.slope,
+                       dq1=args.dq1, gain=args.gain)
+        d["basin"] = {"coords": list(b.coords), "fraction_walked": b.fraction_walked,
+                      "fraction_converged": b.fraction_converged, "steps": b.steps}
     if out is not None:
         atomic_write(out / "fixed_point.json", json.dumps(to_jsonable(d), indent=1))
         fig = fp.plot()
         fig.savefig(out / "multipliers.png", dpi=110)
         d["files"] = [str(out / "fixed_point.json"), str(out / "multipliers.png")]
+        if args.basin and fp.converged:
+            b.plot().savefig(out / "basin.png", dpi=110)
+            d["files"].append(str(out / "basin.png"))
     if args.json:
         print(json.dumps(to_jsonable(d)))
     else:
@@ -34,6 +47,10 @@ def _gait(args) -> int:
                 mus = ", ".join(f"{z.real:+.5f}{z.imag:+.5f}j" for z in fp.multipliers)
                 print(f"  multipliers: {mus}")
                 print(f"  {'stable' if fp.stable else 'unstable'} (max |lambda| = {fp.max_multiplier:.5f})")
+            if "basin" in d:
+                bd = d["basin"]
+                print(f"  basin: {100 * bd['fraction_walked']:.0f}% of the perturbed starts walk {bd['steps']} steps,"
+                      f" {100 * bd['fraction_converged']:.0f}% converge to the gait")
     return 0 if fp.converged else 1
 
 
@@ -71,8 +88,12 @@ def register(sub) -> None:
     p.add_argument("--gain", type=float, default=None, help="thesis gain K (k1 = k2 = K)")
     p.add_argument("--tol", type=float, default=1e-10, help="residual tolerance on the section (default 1e-10)")
     p.add_argument("--max-iter", type=int, default=30, help="Newton iterations at most (default 30)")
+    p.add_argument("--basin", type=int, default=0, metavar="N",
+                   help="also the basin of attraction: an N x N grid of perturbations of the post-impact velocities")
+    p.add_argument("--basin-span", type=float, default=0.5, help="half-width of the basin grid [rad/s] (default 0.5)")
+    p.add_argument("--basin-steps", type=int, default=20, help="steps each perturbed start walks (default 20)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON line")
-    p.add_argument("--out", default=None, help="directory for fixed_point.json and multipliers.png")
+    p.add_argument("--out", default=None, help="directory for fixed_point.json, multipliers.png (and basin.png)")
     p.set_defaults(func=_gait)
 
     b = sub.add_parser("bifurcation", help="sweep a parameter and follow the gait's attractor (period doubling)",

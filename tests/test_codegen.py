@@ -332,3 +332,17 @@ def test_plant_solve_and_mass_bias_kernels_agree_with_the_model():
         assert np.abs(D @ a + h - B @ u).max() < 1e-11 * max(1.0, np.abs(h).max())
         # forward_dynamics solves in the absolute angles: the same answer to round-off
         np.testing.assert_allclose(a, model.forward_dynamics(q, dq, u), rtol=0, atol=1e-11 * max(1.0, np.abs(a).max()))
+
+
+def test_scalar_kernels_equal_the_array_kernels():
+    """foot_state and joint_point (no allocation, for compiled guards) give the array kernels' numbers exactly."""
+    model = uw.robots.four_link_ctu()
+    k, p = model.kernels, model.p
+    rng = np.random.default_rng(22)
+    for _ in range(50):
+        q, dq = rng.uniform(-np.pi, np.pi, 4), rng.uniform(-8, 8, 4)
+        x, y, vx, vy = k.foot_state(q, dq, p)
+        # same statements in the same order as foot_position / foot_velocity: bit-identical
+        assert [x, y] == model.foot_position(q).tolist() and [vx, vy] == model.foot_velocity(q, dq).tolist()
+        X = model.joint_positions(q)
+        assert [list(k.joint_point(q, p, i)) for i in range(5)] == X.tolist()

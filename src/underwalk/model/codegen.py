@@ -40,6 +40,8 @@ Generated kernels (all arrays float64, ``p`` the packed parameter vector):
 ``forward_dynamics(q, dq, u, p)``              ddq = D^-1 (B u - h), (n,)
 ``forward_dynamics_into(q, dq, u, p, out)``    same, into ``out``; no allocation
 ``plant_solve_into(D, h, u, out)``             out = D^-1 (B u - h) for D, h already evaluated
+``foot_state(q, dq, p)``                       (x, y, vx, vy) of the free end; no allocation
+``joint_point(q, p, i)``                       (x, y) of joint i (0 pivot .. n free end); no allocation
 ``kinetic_energy(q, dq, p)``                   K, scalar
 ``potential_energy(q, p)``                     P, scalar
 ``joint_positions(q, p)``                      p_0..p_n, (n+1, 2)
@@ -57,6 +59,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 import sys
 import tempfile
 from pathlib import Path
@@ -299,12 +302,34 @@ class _Gen:
         return ls
 
 
+_NAME = re.compile(r"[A-Za-z_][A-Za-z_0-9]*")
+
+
+def _prune(lines, ret=None):
+    """Drop assignments to scalars nothing reads (numba's compile time grows with every statement).
+
+    ``lines`` are straight-line statements ``target = expr``; a target with
+    an index (``D[0, 1] = ...``) is an output and always kept, as is what
+    ``ret`` names.
+    """
+    needed = set(_NAME.findall(ret or ""))
+    kept = []
+    for ln in reversed(lines):
+        target, _, expr = ln.partition(" = ")
+        if "[" in target or target in needed or not _:
+            kept.append(ln)
+            needed.update(_NAME.findall(expr if _ else ln))
+            if "[" in target:
+                needed.update(_NAME.findall(target))
+    return kept[::-1]
+
+
 def _function(name, args, lines, ret=None, inline=False):
     # the *_into kernels are called from compiled loops: inline them there (no call
     # boundary, so no reference counting of the array arguments on every call)
     opt = ', inline="always"' if inline else ""
     out = ["", "", f"@njit(cache=True, error_model=\"numpy\"{opt})", f"def {name}({', '.join(args)}):"]
-    out += ["    " + ln for ln in lines]
+    out += ["    " + ln for ln in _prune(lines, ret)]
     if ret is not None:
         out.append(f"    return {ret}")
     return out
@@ -402,6 +427,20 @@ def generate_source(order: tuple[int, ...], actuated: tuple[bool, ...]) -> str:
                      G.params() + G.angles() + G.rates()
                      + ["V = np.empty(2)", "V[0] = " + " + ".join(f"l_{j}*w_{j}*C_{j}" for j in range(n)),
                         "V[1] = -(" + " + ".join(f"l_{j}*w_{j}*S_{j}" for j in range(n)) + ")"], "V")
+    # allocation-free scalar variants for guards and event functions in compiled loops
+    src += _function("foot_state", ["q", "dq", "p"],
+                     G.params() + G.angles() + G.rates()
+                     + ["x = " + " + ".join(f"l_{j}*S_{j}" for j in range(n)),
+                        "y = " + " + ".join(f"l_{j}*C_{j}" for j in range(n)),
+                        "vx = " + " + ".join(f"l_{j}*w_{j}*C_{j}" for j in range(n)),
+                        "vy = -(" + " + ".join(f"l_{j}*w_{j}*S_{j}" for j in range(n)) + ")"],
+                     "(x, y, vx, vy)", inline=True)
+    jp1 = ["x = 0.0", "y = 0.0"]
+    for j in range(n):
+        jp1 += [f"if i > {j}:", f"    x += l_{j}*math.sin(ph_{j})", f"    y += l_{j}*math.cos(ph_{j})"]
+    src += _function("joint_point", ["q", "p", "i"],
+                     [ln for ln in G.params() + G.angles() if not ln.startswith(("S_", "C_"))] + jp1,
+                     "(x, y)", inline=True)
     del m
     return "\n".join(src) + "\n"
 

@@ -125,12 +125,12 @@ def _simulate(args) -> int:
     repeat = V.integer(args.repeat, "--repeat", lo=1)
     limits.check("repeat", repeat, f"--repeat = {repeat}")
     sc = _control_args(args, sc)
-    if args.no_figures and not args.out:
+    if args.no_figures and args.out is None:
         raise UnderwalkError("--no-figures applies only with --out (nothing is drawn without it)")
     if args.no_strike and sc.method == "embedding":
         raise UnderwalkError(f"--no-strike does not apply to {sc.source}: the embedding method always stops at the"
                              " foot strike")
-    out = prepare_out_dir(args.out, "--out") if args.out else None     # before any work
+    out = prepare_out_dir(args.out, "--out") if args.out is not None else None     # before any work
     overrides = {"foot_strike": False, "scuff": "continue"} if args.no_strike else {}
     run = sc.prepare(dq1=dq1, gain=gain, t_max=t_max, stop_overrides=overrides)
     result = run()                      # compiles on the first call

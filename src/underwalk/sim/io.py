@@ -55,6 +55,8 @@ def prepare_out_dir(path, what: str = "--out") -> Path:
     Path
         The directory.
     """
+    if path is None or str(path) == "":
+        raise ConfigError(f"{what} = '': give a directory")
     p = Path(path)
     text = str(p)
     shown = text if len(text) <= 120 else text[:80] + f"... ({len(text)} characters)"

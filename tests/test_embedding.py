@@ -269,8 +269,10 @@ def test_transformed_dynamics_hold_along_the_simulated_trajectory(ctl):
         rhs[:, j] = (xi[1] / c.dbar(q[1])[0], xi[2], xi[3], r.w[0, j])
     scale = np.abs(rhs).max(axis=1)
     np.testing.assert_allclose(lhs / scale[:, None], rhs / scale[:, None], atol=1e-9)
-    # knees stay on the manifold (they start on it and w3 = w4 = 0 there)
-    assert np.abs(r.xi[4:]).max() < 1e-9
+    # knees stay on the manifold (they start on it and w3 = w4 = 0 there): xi5, xi7 to 1e-9 rad; their
+    # rates xi6, xi8 to 1e-8 rad/s, the integrator's error on velocities of up to 8 rad/s (rtol = atol = 1e-9)
+    assert np.abs(r.xi[[4, 6]]).max() < 1e-9
+    assert np.abs(r.xi[[5, 7]]).max() < 1e-8
     integ = cumulative_simpson(rhs, x=r.t, axis=1, initial=0.0)
     incr = r.xi[:4] - r.xi[:4, :1]
     np.testing.assert_allclose(incr / scale[:, None], integ / scale[:, None], atol=2e-5)
@@ -282,11 +284,112 @@ def test_transformed_dynamics_hold_along_the_simulated_trajectory(ctl):
     ({"singular_tol": 0.5}, "singular"),
     ({"dq0": [-0.2048, -7.9128, 4.5934, 4.5934]}, "scuff"),
     ({"dq0": [1.5, -7.9128, 4.8934, 4.8934]}, "diverged"),
+    ({"max_velocity": 8.0}, "diverged"),
+    ({"max_steps": 20}, "step_limit"),
 ])
 def test_every_status_is_reachable(kw, status):
     r = em.run_embedding(**kw)
     assert r.status == status, r.message
     assert r.message
+
+
+# ----------------------------------------------------------------------------- the hybrid simulator's plug-in
+
+
+def test_controller_is_a_hybrid_plugin_with_det_beta_as_its_health(ctl):
+    """controller(t, q, dq) runs the simulator's compiled law; it agrees with the Python implementation."""
+    from underwalk.control import Controller
+
+    assert isinstance(ctl, Controller)
+    rng = np.random.default_rng(7)
+    for t in (0.0, 0.07, 0.2, 0.4):
+        q = Q0 + rng.normal(0, 0.02, 4)
+        dq = ctl.reference.dq_start + rng.normal(0, 0.2, 4)
+        tau, health, y, dy, den = ctl.evaluate(t, q, dq)
+        a = ctl.terms(t, q, dq)                                            # the Python implementation
+        np.testing.assert_allclose(ctl(t, q, dq), a.tau, rtol=1e-6, atol=1e-8)   # as compiled vs Python above
+        assert health == den == pytest.approx(a.det_beta, rel=1e-12)      # algebraic: same formula
+        np.testing.assert_allclose(y, [a.xi[4], a.xi[6]], atol=1e-12)
+        np.testing.assert_allclose(dy, [a.xi[5], a.xi[7]], atol=1e-12)
+        # the same compiled function as the result's per-sample terms: bit for bit
+        np.testing.assert_array_equal(tau, ctl.terms_compiled(t, np.r_[q, dq]).tau)
+
+
+def test_the_step_runs_in_the_hybrid_walk(ctl, nominal):
+    """The controller plugs into underwalk.hybrid.walk: the first step is the embedding's own step."""
+    from underwalk.hybrid import Settings
+    from underwalk.hybrid.walk import walk
+
+    w = walk(ctl.model, ctl, ctl.reference.q_start, ctl.reference.dq_start, steps=1,
+             stop=StopRule(q1_reverse=False, hip_min=0.3),
+             settings=Settings(max_step=1e-3, singular_tol=0.02))
+    s = w.steps[0]
+    assert s.status == "foot_strike", s.message
+    # the same integrator, settings and strike guard: the same strike up to rounding
+    assert s.duration == pytest.approx(nominal.t[-1], abs=1e-12)
+    assert s.step_length == pytest.approx(nominal.metrics()["step_length"], abs=1e-12)
+
+
+def test_resampling_is_exact_for_quintics_and_below_the_integrators_own_error(ctl, nominal):
+    from underwalk.embedding.simulate import resample
+
+    # quintic Hermite interpolation reproduces any polynomial of degree 5 (up to rounding)
+    rng = np.random.default_rng(8)
+    c = rng.normal(size=(2, 6))
+    T = np.sort(rng.uniform(0, 0.3, 9))
+    T[0], T[-1] = 0.0, 0.3
+    t = np.linspace(0, 0.3, 37)
+
+    def poly(k, s):
+        return sum(c[:, i:i + 1] * math.perm(i, k) * s[None, :] ** (i - k) for i in range(k, 6))
+
+    X = np.concatenate([poly(0, T), poly(1, T)])
+    Y = resample(T, X, poly(2, T), t)
+    np.testing.assert_allclose(Y, np.concatenate([poly(0, t), poly(1, t)]), atol=1e-12)
+    # on the nominal step: the result's 1 ms samples against a run 1e4 times tighter with 0.1 ms steps
+    # (its own interpolation error is (0.1)^5 smaller); the interpolation adds less than the
+    # integrator's own error at its points
+    raw = em.run_embedding(sample_step=0.0)
+    tight = em.run_embedding(sample_step=0.0, rtol=1e-13, atol=1e-13, max_step=1e-4)
+
+    def truth(times):
+        ok = times <= tight.t[-1]
+        A = np.array([ctl.model.forward_dynamics(tight.q[:, j], tight.dq[:, j], tight.tau[:, j])
+                      for j in range(tight.t.size)]).T
+        return ok, resample(tight.t, tight.x, A, times[ok])
+
+    ok, ref = truth(nominal.t)
+    err_samples = np.abs(nominal.x[:, ok] - ref).max()
+    ok_raw, ref_raw = truth(raw.t)
+    err_own = np.abs(raw.x[:, ok_raw] - ref_raw).max()
+    assert err_samples <= 1.1 * err_own                 # 10 %: rounding of the comparison itself
+    # the samples: 0, 1 ms, 2 ms, ... and the strike, where the integrator's located state is kept
+    np.testing.assert_allclose(np.diff(nominal.t[:-1]), 1e-3, rtol=1e-9)
+    assert nominal.t[-1] == raw.t[-1] and np.array_equal(nominal.x[:, -1], raw.x[:, -1])
+
+
+def test_singular_is_located_where_det_beta_crosses_the_tolerance():
+    # along the nominal step |det beta| falls from 0.2312 to 0.2297 in the first ms: 0.23 is crossed
+    r = em.run_embedding(singular_tol=0.23)
+    assert r.status == "singular", r.message
+    assert r.events[-1].name == "singular" and r.events[-1].t == r.t[-1] and 1e-3 < r.t[-1] < 1.3e-3
+    # located within ~1e-9 s (two 1000-fold refinements of a 1 ms step); |d det beta/dt| ~ 1 N m/rad/s
+    assert abs(r.decoupling[-1]) == pytest.approx(0.23, abs=1e-8)
+    assert np.all(np.abs(r.decoupling[:-1]) > 0.23)
+
+
+def test_leaving_the_tabulated_hip_range_is_located_and_diverges(ctl):
+    r = em.run_embedding(dq0=[1.5, -7.9128, 4.8934, 4.8934])
+    assert r.status == "diverged" and "left the tabulated range" in r.message
+    assert r.q[1, -1] == pytest.approx(ctl.coords.q2_range[1], abs=1e-9)    # located on the guard (~1e-15)
+    assert np.all(r.q[1, :-1] < ctl.coords.q2_range[1])
+
+
+def test_bad_sampling_is_rejected():
+    with pytest.raises(ParameterError, match="sample_step"):
+        em.run_embedding(sample_step=-1e-3)
+    with pytest.raises(ParameterError, match="exceeds the bound"):
+        em.run_embedding(sample_step=1e-9)        # 5e8 samples in 0.5 s: more than the steps bound + 1
 
 
 def test_run_embedding_rejects_unknown_options():

@@ -40,6 +40,9 @@ class Controller:
     """
 
     template: Path
+    #: optional: several template files concatenated in order before the integrator (the last one
+    #: provides the plug-in interface; earlier ones, e.g. the controller's own kernels, it may call)
+    templates: tuple = ()
     model = None
     name: str = "controller"
 

@@ -1,12 +1,15 @@
 # ruff: noqa: F821  (names come from the header prepended at build time)
 # Template of the compiled Acrobot-embedding controller; NOT imported as is.
 #
-# underwalk.embedding._compiled prepends an import of one generated model
-# module (N, mass_bias_into, forward_dynamics_into) and of the constraint
-# evaluator (eval_packed), writes the result to the code cache and imports it
-# (numba caches the machine code beside it). The Python reference
-# implementation of every function here is in coordinates.py / controller.py;
-# tests/test_embedding.py checks that both agree.
+# Used twice: underwalk.embedding._compiled prepends an import of one generated
+# model module (N, mass_bias_into, forward_dynamics_into) and of the constraint
+# evaluator (eval_packed) and compiles it alone (the reference's right-hand side);
+# and underwalk.hybrid.compiled concatenates it with the controller plug-in
+# _plugin_template.py (which calls embedding_control) and the hybrid simulator's
+# integrator. The Python reference implementation of every function here is in
+# coordinates.py / controller.py; tests/test_embedding.py checks that both agree.
+# No function here may be named like a plug-in or integrator function (control,
+# outputs, make_work, n_outputs, rhs, simulate, along, ...).
 #
 # Argument conventions (float64 unless said):
 #   q, dq (4,)      thesis chapter-4 coordinates (q1 passive)
@@ -19,6 +22,7 @@
 #   cx1 (C1,)       Chebyshev series of xi1_ref(t) on [0, t_valid]
 #   tg (M,), kg (M, 4)   gain table K(t) (held outside [tg[0], tg[-1]])
 #   kk (2,)         knee PD gains kp, kd
+#   gs (4, 4)       scratch of gravity_all (any values on entry)
 
 import math
 
@@ -40,20 +44,20 @@ def cheb(c, lo, hi, x):
 
 
 @njit(cache=True, error_model="numpy")
-def gravity_all(q, gb, gg, inv, order, grad, H):
+def gravity_all(q, gb, gg, inv, order, grad, H, gs):
     """G1 = dV/dq1 (returned), its gradient and Hessian in robot coordinates (see _gravity.py)."""
     n = q.shape[0]
     phi = 0.0
-    bs = np.empty(n)
-    bc = np.empty(n)
+    bs = gs[0]
+    bc = gs[1]
     G1 = 0.0
     for i in range(n):
         phi += q[inv[i]]
         bs[i] = gb[i] * math.sin(phi)
         bc[i] = gb[i] * math.cos(phi)
         G1 -= gg * bs[i]
-    gth = np.empty(n)
-    tail = np.empty(n)
+    gth = gs[2]
+    tail = gs[3]
     sc = 0.0
     ss = 0.0
     for j in range(n - 1, -1, -1):
@@ -71,10 +75,10 @@ def gravity_all(q, gb, gg, inv, order, grad, H):
 
 
 @njit(cache=True, error_model="numpy")
-def xi_all(q, dq, p, br, nbr, cf, gb, gg, inv, order, cheb_t, lo, hi, D, h, grad, H, phi, dphi, ddphi, xi):
+def xi_all(q, dq, p, br, nbr, cf, gb, gg, inv, order, cheb_t, lo, hi, D, h, grad, H, phi, dphi, ddphi, xi, gs):
     """xi1..xi8 into xi (8,); D, h = D(q), C dq + G; grad, H of G1; knee values. Returns G1."""
     mass_bias_into(q, dq, p, D, h)
-    G1 = gravity_all(q, gb, gg, inv, order, grad, H)
+    G1 = gravity_all(q, gb, gg, inv, order, grad, H, gs)
     eval_packed(br, nbr, cf, q[1], phi, dphi, ddphi)
     xi[0] = q[0] + cheb(cheb_t[0], lo, hi, q[1])
     s = 0.0
@@ -106,19 +110,17 @@ def ref_xi(t, ref, cx1, xr):
 
 
 @njit(cache=True, error_model="numpy")
-def control(t, x, p, br, nbr, cf, gb, gg, inv, order, cheb_t, lo, hi, ref, cx1, tg, kg, kk,
-            tau, xi, xr, w):
-    """Torques (4.23) into tau (3,); xi (8,), xi_ref (4,), w (3,) filled; returns det beta (4.21)."""
+def embedding_control(t, x, p, br, nbr, cf, gb, gg, inv, order, cheb_t, lo, hi, ref, cx1, tg, kg, kk,
+                      tau, xi, xr, w, D, h, grad, H, phi, dphi, ddphi, dd, gs):
+    """Torques (4.23) into tau (3,); xi (8,), xi_ref (4,), w (3,) filled; returns det beta (4.21).
+
+    Allocates nothing: D (4, 4), h (4,) receive D(q) and C dq + G of the model p (the hybrid
+    simulator reuses them for the plant when its parameters are p); grad (4,), H (4, 4), phi,
+    dphi, ddphi (2,), dd (3,), gs (4, 4) are scratch.
+    """
     q = x[:4]
     dq = x[4:]
-    D = np.empty((4, 4))
-    h = np.empty(4)
-    grad = np.empty(4)
-    H = np.empty((4, 4))
-    phi = np.empty(2)
-    dphi = np.empty(2)
-    ddphi = np.empty(2)
-    xi_all(q, dq, p, br, nbr, cf, gb, gg, inv, order, cheb_t, lo, hi, D, h, grad, H, phi, dphi, ddphi, xi)
+    xi_all(q, dq, p, br, nbr, cf, gb, gg, inv, order, cheb_t, lo, hi, D, h, grad, H, phi, dphi, ddphi, xi, gs)
     ref_xi(t, ref, cx1, xr)
     # gain K(t), held outside the table
     m = tg.shape[0]
@@ -152,7 +154,6 @@ def control(t, x, p, br, nbr, cf, gb, gg, inv, order, cheb_t, lo, hi, ref, cx1, 
     det = b1 + b2 * dphi[0] + b3 * dphi[1]
     # beta = [[b1, b2, b3], [-Phi3', 1, 0], [-Phi4', 0, 1]]: ddq3 = r2 + Phi3' ddq2, ddq4 = r3 + Phi4' ddq2
     dd2 = (r1 - b2 * r2 - b3 * r3) / det
-    dd = np.empty(3)
     dd[0] = dd2
     dd[1] = r2 + dphi[0] * dd2
     dd[2] = r3 + dphi[1] * dd2
@@ -165,22 +166,11 @@ def control(t, x, p, br, nbr, cf, gb, gg, inv, order, cheb_t, lo, hi, ref, cx1, 
 
 
 @njit(cache=True, error_model="numpy")
-def closed_loop_rhs(t, x, pp, pc, br, nbr, cf, gb, gg, inv, order, cheb_t, lo, hi, ref, cx1, tg, kg, kk, out):
-    """dx/dt of the plant (params pp) under the controller (params pc); returns det beta."""
-    tau = np.empty(3)
-    xi = np.empty(8)
-    xr = np.empty(4)
-    w = np.empty(3)
-    det = control(t, x, pc, br, nbr, cf, gb, gg, inv, order, cheb_t, lo, hi, ref, cx1, tg, kg, kk, tau, xi, xr, w)
-    u = np.empty(3)
-    for a in range(3):
-        u[a] = tau[a]
-    acc = np.empty(4)
-    forward_dynamics_into(x[:4], x[4:], u, pp, acc)
-    for i in range(4):
-        out[i] = x[4 + i]
-        out[4 + i] = acc[i]
-    return det
+def control_terms(t, x, p, br, nbr, cf, gb, gg, inv, order, cheb_t, lo, hi, ref, cx1, tg, kg, kk, tau, xi, xr, w):
+    """embedding_control with its own scratch (for calls from Python); returns det beta."""
+    return embedding_control(t, x, p, br, nbr, cf, gb, gg, inv, order, cheb_t, lo, hi, ref, cx1, tg, kg, kk,
+                             tau, xi, xr, w, np.empty((4, 4)), np.empty(4), np.empty(4), np.empty((4, 4)),
+                             np.empty(2), np.empty(2), np.empty(2), np.empty(3), np.empty((4, 4)))
 
 
 @njit(cache=True, error_model="numpy")
@@ -201,7 +191,7 @@ def reference_rhs(t, y, p, br, nbr, cf, gb, gg, inv, order, xi20, xi30, xi4, out
     mass_bias_into(q, dq, p, D, h)
     grad = np.empty(4)
     H = np.empty((4, 4))
-    gravity_all(q, gb, gg, inv, order, grad, H)
+    gravity_all(q, gb, gg, inv, order, grad, H, np.empty((4, 4)))
     n11 = D[0, 0]
     n12 = D[0, 1] + D[0, 2] * dphi[0] + D[0, 3] * dphi[1]
     n21 = -grad[0]

@@ -9,17 +9,28 @@ At time ``t`` and state ``(q, dq)``::
 
 The controller uses its own model (``coords.model``); the plant it drives
 may be another one of the same structure (model mismatch).
+
+:class:`EmbeddingController` is a controller plug-in of the hybrid simulator
+(:class:`underwalk.control.Controller`): its compiled core is
+``_kernel_template.py`` (the law) with ``_plugin_template.py`` (the plug-in
+interface), so it runs in :class:`underwalk.hybrid.PhaseSimulator` and
+:func:`underwalk.hybrid.walk.walk`, and ``controller(t, q, dq) -> tau`` gives
+the simulator's torques bit for bit. Its health number is ``det beta``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
+from ..control.base import Controller
 from .coordinates import EmbeddingCoordinates
 from .feedback import KneeGains, TrackingFeedback
 from .reference import Reference
+
+_HERE = Path(__file__).resolve().parent
 
 __all__ = ["EmbeddingController", "ControlTerms"]
 
@@ -54,8 +65,8 @@ class ControlTerms:
         return self.xi[:4] - self.xi_ref
 
 
-class EmbeddingController:
-    """``tau(t, q, dq)`` of the Acrobot embedding (module docstring).
+class EmbeddingController(Controller):
+    """``tau(t, q, dq)`` of the Acrobot embedding (module docstring), a hybrid-simulator plug-in.
 
     Parameters
     ----------
@@ -63,7 +74,18 @@ class EmbeddingController:
     reference : Reference
     feedback : TrackingFeedback
     knee_gains : KneeGains
+
+    Notes
+    -----
+    Calling it, ``controller(t, q, dq) -> tau`` (3,) [N m], runs the compiled law the
+    simulator runs (:meth:`underwalk.control.Controller.evaluate` gives also the health
+    number ``det beta``, the knee errors and their rates); :meth:`terms` is the
+    independent Python implementation.
     """
+
+    template = _HERE / "_plugin_template.py"
+    templates = (_HERE / "_kernel_template.py", _HERE / "_plugin_template.py")
+    name = "Acrobot embedding"
 
     def __init__(self, coords: EmbeddingCoordinates, reference: Reference, feedback: TrackingFeedback,
                  knee_gains: KneeGains = KneeGains()):  # noqa: B008 (frozen, immutable)
@@ -76,8 +98,21 @@ class EmbeddingController:
     def model(self):
         return self.coords.model
 
+    @property
+    def output_names(self) -> list[str]:
+        return ["q3 - Phi3bar(q2)", "q4 - Phi4bar(q2)"]
+
+    def data(self, plant) -> tuple:
+        """The plug-in's controller data (layout: ``_plugin_template.py``); the law uses its own model."""
+        tb = self.coords.tables
+        ref, cx1 = self.reference.tables
+        fb = self.feedback
+        return (self.model.p, tb["br"], tb["nbr"], tb["cf"], tb["gb"], np.array([tb["gg"], tb["lo"], tb["hi"]]),
+                tb["inv"], tb["order"], tb["cheb_t"], ref, cx1, np.ascontiguousarray(fb._grid),
+                np.ascontiguousarray(fb._K), np.array([self.knee_gains.kp, self.knee_gains.kd]))
+
     def compiled_args(self) -> tuple:
-        """The table arguments of the compiled ``control`` / ``closed_loop_rhs`` after ``(t, x, p)``."""
+        """The table arguments of the compiled ``control_terms`` after ``(t, x, p)``."""
         tb = self.coords.tables
         ref, cx1 = self.reference.tables
         fb = self.feedback
@@ -86,17 +121,20 @@ class EmbeddingController:
                 np.array([self.knee_gains.kp, self.knee_gains.kd]))
 
     def terms_compiled(self, t: float, x: np.ndarray) -> ControlTerms:
-        """:meth:`terms` by the compiled kernel (what the simulation uses); ``x = [q, dq]``."""
+        """:meth:`terms` by the compiled kernel (the function the simulation runs); ``x = [q, dq]``."""
         tau = np.empty(3)
         xi = np.empty(8)
         xr = np.empty(4)
         w = np.empty(3)
-        det = self.coords.kernels.control(float(t), np.ascontiguousarray(x, dtype=float), self.model.p,
-                                          *self.compiled_args(), tau, xi, xr, w)
+        args = self.__dict__.get("_args")
+        if args is None:
+            args = self.__dict__["_args"] = self.compiled_args()
+        det = self._module().control_terms(float(t), np.ascontiguousarray(x, dtype=float), self.model.p,
+                                           *args, tau, xi, xr, w)
         return ControlTerms(tau, xi, xr, w, float(det))
 
     def terms(self, t: float, q: np.ndarray, dq: np.ndarray) -> ControlTerms:
-        """All intermediate quantities at ``(t, q, dq)`` (no input checks)."""
+        """All intermediate quantities at ``(t, q, dq)`` by the Python implementation (no input checks)."""
         c = self.coords
         xi = c._xi(q, dq)
         xr = self.reference.xi(t)
@@ -114,7 +152,3 @@ class EmbeddingController:
                 ddqa = np.full(3, np.nan)
         tau = sD @ ddqa + sh
         return ControlTerms(tau, xi, xr, w, float(det))
-
-    def __call__(self, t: float, q, dq) -> np.ndarray:
-        """Torques ``(tau2, tau3, tau4)`` [N m]."""
-        return self.terms(float(t), np.asarray(q, dtype=float), np.asarray(dq, dtype=float)).tau

@@ -131,6 +131,25 @@ class Reference:
         dq = np.linalg.solve(self.coords.velocity_map(y[0], y[1]), self._xi24(t))
         return np.array([y[0], y[1], dq[0], dq[1]])
 
+    def acrobot_states(self, t) -> np.ndarray:
+        """:meth:`acrobot_state` at many times ``t`` (N,) at once, (4, N); the velocities by the compiled
+        ``reference_rhs`` (the right-hand side the reference was integrated with: the same
+        ``N^-1 (xi2, xi4)`` by Cramer's rule)."""
+        ts = np.clip(np.asarray(t, dtype=float).reshape(-1), 0.0, self.t_valid)
+        Y = np.atleast_2d(self._sol(ts).T)                 # (N, 3): q1, q2, xi1
+        c = self.coords
+        tb = c.tables
+        k = c.kernels
+        args = (c.model.p, tb["br"], tb["nbr"], tb["cf"], tb["gb"], tb["gg"], tb["inv"], tb["order"],
+                float(self.xi0[1]), float(self.xi0[2]), float(self.xi4))
+        out = np.empty(3)
+        res = np.empty((4, ts.size))
+        for j in range(ts.size):
+            y = np.ascontiguousarray(Y[j])
+            k.reference_rhs(float(ts[j]), y, *args, out)
+            res[:, j] = (y[0], y[1], out[0], out[1])
+        return res
+
     def state(self, t: float):
         """``(q, dq)`` of the 4-link reference at ``t`` (knees on their constraints), two (4,) arrays."""
         q1, q2, dq1, dq2 = self.acrobot_state(t)

@@ -37,7 +37,7 @@ TARGET_END = END_POSTURE
 _BUILD_KEYS = {"model", "knees", "knee_degree", "q_start", "q_end", "reference", "scales", "w_scale",
                "knee_omega", "knee_zeta"}
 _SIM_KEYS = {"plant", "hip_min", "max_velocity", "singular_tol", "rtol", "atol", "max_step", "target_end",
-             "controller"}
+             "controller", "sample_step", "max_steps"}
 _CACHE: dict = {}
 
 
@@ -113,7 +113,9 @@ def run_embedding(q0=None, dq0=None, *, t_max: float = 0.5, strike_distance: flo
         ``q_end``, ``reference`` (dict), ``scales``, ``w_scale``,
         ``knee_omega``, ``knee_zeta`` (:func:`build_controller`), or a ready
         ``controller``. Simulation: ``plant``, ``hip_min``, ``max_velocity``,
-        ``singular_tol``, ``rtol``, ``atol``, ``max_step``, ``target_end``.
+        ``singular_tol``, ``rtol``, ``atol``, ``max_step``, ``target_end``,
+        ``sample_step``, ``max_steps``
+        (:func:`~underwalk.embedding.simulate.simulate_embedding`).
 
     Returns
     -------

@@ -2,40 +2,46 @@ r"""Simulate the full 4-link plant under the Acrobot-embedding controller, one s
 
 The plant is the model's forward dynamics ``D ddq + C dq + G = B tau`` with
 ``tau`` from :class:`~underwalk.embedding.controller.EmbeddingController`
-(not a closed-loop shortcut). Integrator: scipy's ``DOP853`` stepper, driven
-here step by step so that every guard is checked on each accepted step and
-located on the step's dense output (Brent's method).
+(not a closed-loop shortcut). The step is one continuous phase of the
+project's hybrid simulator (:class:`underwalk.hybrid.PhaseSimulator`: its
+compiled integrator with dense output, guards located on the dense output),
+with the embedding as its controller plug-in.
 
-Guards (each paired with the status it ends the run with):
+Guards (:class:`underwalk.hybrid.Guard`, each paired with the status it ends the run with):
 
 ==============  ================================================================  ===============
 guard           crossing                                                          status
 ==============  ================================================================  ===============
-strike          swing-foot height - strike_tolerance, downward, foot x >= d       ``foot_strike``
-ground          swing-foot height, downward, foot x < d                           ``scuff``
-hip             hip height - hip_min, downward                                    ``fall``
-decoupling      ``|det beta| - singular_tol`` of (4.21), downward                  ``singular``
+foot_strike     swing-foot height - strike_tolerance, downward, foot x >= d       ``foot_strike``
+scuff           swing-foot height, downward, foot x < d                           ``scuff``
+fall_hip        hip height - hip_min, downward                                    ``fall``
+q2 range        ``q2`` leaves the tabulated range ``[lo, hi]`` of the controller   ``diverged``
 ==============  ================================================================  ===============
 
-plus ``diverged`` (non-finite state or torque, ``|dq| > max_velocity``, or
-the step size collapsed), ``time_limit`` (``t_max`` reached) and
-``step_limit`` (the bound of ``max_steps`` accepted steps or of
-``max_wall_time`` seconds of computing, :mod:`underwalk.limits`, reached first:
-e.g. ``max_step = 1e-300`` or a very stiff knee loop). Every run ends with one
-of them, in bounded time.
+and, from the simulator's bounds (:class:`underwalk.hybrid.Settings`):
+``singular`` (the plug-in's health number ``det beta`` of (4.21) with
+``|det beta| < singular_tol``; the crossing is then located to 1e-9 s by
+repeating the last step with step bounds 1e3 and 1e6 times smaller),
+``diverged`` (non-finite state or torque, ``|dq| > max_velocity``, or the
+step size collapsed below 1e-14 s), ``time_limit`` (``t_max`` reached) and
+``step_limit`` (the bound of ``max_steps`` accepted steps, :mod:`underwalk.limits`,
+reached first). Every accepted step costs a bounded amount of work (step
+rejections shrink the step geometrically down to the collapse bound; each
+event location takes at most 200 iterations), so the step bound bounds the
+run; there is no separate wall-clock bound. Every run ends with one of these
+statuses.
 """
 
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import DOP853
-from scipy.optimize import brentq
 
 from ..errors import ParameterError
+from ..hybrid import Guard, PhaseSimulator, Settings
+from ..hybrid.guards import hip_joint
 from ..model.dynamics import _vec
 from ..sim.result import Event, StepResult
 from .controller import EmbeddingController
@@ -118,12 +124,32 @@ def _start_hint(ref, x0) -> str:
             " offsets (docs/embedding.md, section 6); start from the reference's velocities")
 
 
+#: how many times the last step before a ``singular`` stop is repeated with a smaller step bound
+_SINGULAR_REFINE = 2
+#: the factor by which the step bound shrinks on each repetition
+_SINGULAR_SHRINK = 1e-3
+
+
+def _guards(plant, strike_distance, strike_tolerance, hip_min, q2_range) -> list[Guard]:
+    """The step's guards: foot strike in the window, scuff before it, hip fall, the q2 range."""
+    lo, hi = q2_range
+    return [
+        Guard("foot_strike", "foot_height", -1, "stop", "foot_strike", strike_tolerance, "ahead_down",
+              strike_distance),
+        Guard("scuff", "foot_height", -1, "stop", "scuff", 0.0, "behind", strike_distance),
+        Guard("fall_hip", "joint_height", -1, "stop", "fall", hip_min, joint=hip_joint(plant)),
+        # the phase guards watch q2 (phase weights e_2 below); their stop means "left the tables"
+        Guard("phase_end", "phase", -1, "stop", "phase_end", lo),
+        Guard("phase_end", "phase", +1, "stop", "phase_end", hi),
+    ]
+
+
 def simulate_embedding(controller: EmbeddingController, q0, dq0, *, plant=None, t_max: float = 0.5,
                        strike_distance: float = 0.05, strike_tolerance: float = 0.0, hip_min: float = 0.3,
                        max_velocity: float = 200.0, singular_tol: float = 0.02, rtol: float = 1e-9,
                        atol: float = 1e-9, max_step: float = 1e-3, target_end=None, label: str = "",
                        options: dict | None = None, max_steps: int | None = None,
-                       max_wall_time: float | None = None) -> EmbeddingResult:
+                       sample_step: float | None = None) -> EmbeddingResult:
     """One step of the full 4-link plant under ``controller`` from ``(q0, dq0)``.
 
     Parameters
@@ -147,7 +173,7 @@ def simulate_embedding(controller: EmbeddingController, q0, dq0, *, plant=None, 
         nominal step ``det beta`` runs from -0.23 to -1.04; the torque grows
         like ``1 / det beta``).
     rtol, atol, max_step : float
-        DOP853 tolerances and largest step [s].
+        Integrator tolerances and largest step [s] (:class:`underwalk.hybrid.Settings`).
     target_end : array (4,), optional
         End posture for the misalignment metric (default: the reference's).
     label : str
@@ -157,9 +183,13 @@ def simulate_embedding(controller: EmbeddingController, q0, dq0, *, plant=None, 
         Bound on accepted integrator steps (default: the ``steps`` bound of
         :mod:`underwalk.limits`, 200 000); reaching it ends the run as
         ``step_limit``.
-    max_wall_time : float, optional
-        Bound on the run's wall-clock time [s] (default: the ``wall_time``
-        bound, 300 s); reaching it ends the run as ``step_limit``.
+    sample_step : float, optional
+        Spacing of the result's samples [s] (default ``max_step``): the state at
+        ``t = 0, h, 2h, ...`` and at the end, interpolated on the integrator's
+        points (:func:`resample`), so that sample-based metrics (peaks, effort,
+        the regression of :func:`~underwalk.embedding.refit.refit_constraints`)
+        do not depend on the integrator's step-size choices. ``0``: the
+        integrator's own points.
 
     Returns
     -------
@@ -177,132 +207,162 @@ def simulate_embedding(controller: EmbeddingController, q0, dq0, *, plant=None, 
         raise ParameterError(f"strike_tolerance = {strike_tolerance!r} m: must be >= 0")
     if not (strike_distance >= 0):
         raise ParameterError(f"strike_distance = {strike_distance!r} m: must be >= 0")
+    if not (math.isfinite(hip_min)):
+        raise ParameterError(f"hip_min = {hip_min!r} m: must be finite")
+    if not (math.isfinite(singular_tol) and singular_tol >= 0):
+        raise ParameterError(f"singular_tol = {singular_tol!r} N m/rad: must be finite and >= 0")
     from .. import _validate as V
     from .. import limits
 
     max_steps = V.integer(limits.get("steps") if max_steps is None else max_steps, "max_steps", lo=1)
-    max_wall_time = V.number(limits.get("wall_time") if max_wall_time is None else max_wall_time,
-                             "max_wall_time", lo=0.0, lo_open=True, unit="s")
-    deadline = time.monotonic() + max_wall_time
+    if max_steps > 50_000_000 - 1:
+        raise ParameterError(f"max_steps = {max_steps!r}: at most 49,999,999 (underwalk.hybrid.Settings.max_points)")
+    sample_step = float(max_step) if sample_step is None else sample_step
+    if isinstance(sample_step, bool) or not isinstance(sample_step, (int, float)) \
+            or not (math.isfinite(sample_step) and sample_step >= 0):
+        raise ParameterError(f"sample_step = {sample_step!r} s: must be a finite number >= 0")
+    max_samples = limits.get("steps") + 1
+    if sample_step > 0 and t_max / sample_step > max_samples:
+        raise ParameterError(f"sample_step = {sample_step!r} s: t_max / sample_step = {t_max / sample_step:.4g}"
+                             f" samples exceeds the bound of {max_samples} (the 'steps' bound of underwalk.limits"
+                             f" + 1; {limits.LIMITS['steps'].env})")
     x0 = np.concatenate([_vec(q0, 4, "q0"), _vec(dq0, 4, "dq0")])
-    kern, p = plant.kernels, plant.p
-    ek = controller.coords.kernels
-    pc = controller.model.p
-    args = controller.compiled_args()
     lo, hi = controller.coords.q2_range
-    nfev = [0]
-    out = np.empty(8)
+    guards = _guards(plant, float(strike_distance), float(strike_tolerance), float(hip_min), (lo, hi))
+    e2 = np.array([0.0, 1.0, 0.0, 0.0])       # theta = q2 for the range guards
 
-    def rhs(t, x):
-        nfev[0] += 1
-        ek.closed_loop_rhs(t, x, p, pc, *args, out)
-        return out.copy()
+    def phase_sim(h: float, points: int) -> PhaseSimulator:
+        st = Settings(rtol=float(rtol), atol=float(atol), max_step=float(h), max_points=int(points),
+                      max_velocity=float(max_velocity), singular_tol=float(singular_tol))
+        return PhaseSimulator(plant, controller, guards, st, phase=e2)
 
-    def foot(x):
-        return kern.foot_position(np.ascontiguousarray(x[:4]), p)
-
-    def hip(x):
-        return kern.joint_positions(np.ascontiguousarray(x[:4]), p)[2, 1]
-
-    tau_s, xi_s, xr_s, w_s = np.empty(3), np.empty(8), np.empty(4), np.empty(3)
-
-    def det_margin(t, x):
-        return abs(ek.control(t, x, pc, *args, tau_s, xi_s, xr_s, w_s)) - singular_tol
-
-    guards = {
-        "strike": lambda t, x: foot(x)[1] - strike_tolerance,
-        "ground": lambda t, x: foot(x)[1],
-        "hip": lambda t, x: hip(x) - hip_min,
-        "decoupling": det_margin,
-    }
-
-    def fires(name, t, x, before, after):
-        """Whether a guard crossing located at (t, x) ends the run, and with which status."""
-        if name == "strike":
-            if before > 0 >= after and foot(x)[0] >= strike_distance:
-                return "foot_strike"
-            return None
-        if name == "ground":
-            if before > 0 >= after and foot(x)[0] < strike_distance:
-                return "scuff"
-            return None
-        if name == "hip":
-            return "fall" if before > 0 >= after else None
-        return "singular" if before > 0 >= after else None
-
-    T = [0.0]
-    X = [x0.copy()]
+    # A singular stop ends at the last accepted state: a stage of the next step (<= h long) had
+    # |det beta| < singular_tol. That stretch is repeated with a step bound 1000 times smaller
+    # (twice), so the run ends within ~1e-9 s of the crossing, as a located guard would; the stretch
+    # may instead end in another guard (which then comes first) or pass without a singularity (the
+    # stage was off the solution: the run goes on with the original step bound). Every pass but the
+    # last accepts at least one step, so the passes are bounded by max_steps; all share its budget.
+    parts = []
+    used = 0
+    t, x = 0.0, x0
+    h, level, t_stop = float(max_step), 0, float(t_max)
+    for _ in range(max_steps + 1):
+        run = phase_sim(h, max_steps - used + 1).run(x[:4], x[4:], t_stop, t)
+        parts.append(run)
+        used += run.stats["accepted"]
+        t, x = float(run.t[-1]), run.x[:, -1]
+        if used >= max_steps or not t < t_max:
+            break
+        if run.status == "singular" and run.t.size > 1 and level < _SINGULAR_REFINE:
+            t_stop = min(float(t_max), t + 2.0 * h)
+            h *= _SINGULAR_SHRINK
+            level += 1
+            continue
+        if level > 0 and run.status == "time_limit":
+            h, level, t_stop = float(max_step), 0, float(t_max)
+            continue
+        break
+    final = parts[-1]
+    T = np.concatenate([parts[0].t] + [p.t[1:] for p in parts[1:]])
+    X = np.concatenate([parts[0].x] + [p.x[:, 1:] for p in parts[1:]], axis=1)
+    if sample_step > 0:
+        A = np.concatenate([parts[0].ddq] + [p.ddq[:, 1:] for p in parts[1:]], axis=1)
+        grid = sample_times(float(T[-1]), sample_step)
+        X = resample(T, X, A, grid)
+        T = grid
+    stats = {key: int(sum(p.stats[key] for p in parts)) for key in ("nfev", "accepted", "rejected")}
+    status, info = final.status, ""
+    code = final.code
+    xe = X[:, -1]
     events = []
-    status = None
-    info = ""
-    g_prev = {k: g(0.0, x0) for k, g in guards.items()}
-    if g_prev["decoupling"] <= 0:
-        status, info = "singular", singular_tol
-    solver = DOP853(rhs, 0.0, x0, t_max, max_step=max_step, rtol=rtol, atol=atol)
-    nsteps = 0
-    while status is None:
-        if nsteps >= max_steps:
-            status, info = "step_limit", (f"the bound of {max_steps} integrator steps was reached (max_steps; a"
-                                          f" smaller max_step or a stiffer loop needs more; {limits.LIMITS['steps'].env})")
-            break
-        if time.monotonic() > deadline:
-            status, info = "step_limit", (f"the bound of {max_wall_time:g} s of wall-clock time was reached after"
-                                          f" {nsteps} steps (max_wall_time; {limits.LIMITS['wall_time'].env})")
-            break
-        nsteps += 1
-        msg = solver.step()
-        if solver.status == "failed":
-            status, info = "diverged", f"the integrator failed ({msg})"
-            break
-        t, x = solver.t, solver.y.copy()
-        if not np.all(np.isfinite(x)):
-            status, info = "diverged", "the state became non-finite"
-            break
-        dense = solver.dense_output()
-        g_now = {k: g(t, x) for k, g in guards.items()}
-        hits = []
-        for name, g in guards.items():
-            a, b = g_prev[name], g_now[name]
-            if not a > 0 >= b:
-                continue
-            try:
-                ts = brentq(lambda s: g(s, dense(s)), solver.t_old, t, xtol=1e-14, rtol=1e-14)  # noqa: B023 (called here, inside the loop)
-            except ValueError:
-                ts = t
-            xs = dense(ts)
-            st = fires(name, ts, xs, a, b)
-            if st is not None:
-                hits.append((ts, st, name, xs))
-        if hits:
-            ts, st, name, xs = min(hits, key=lambda h: h[0])
-            T.append(ts)
-            X.append(xs)
-            status = st
-            events.append(Event(st if st != "fall" else "fall_hip", float(ts), xs.copy()))
-            if st == "fall":
-                info = hip_min
-            elif st == "singular":
-                info = singular_tol
-            break
-        T.append(t)
-        X.append(x)
-        g_prev = g_now
-        if not lo <= x[1] <= hi:
-            status, info = "diverged", f"the hip angle q2 = {x[1]:.4g} rad left the tabulated range [{lo:.4g}, {hi:.4g}]"
-            break
-        if np.abs(x[4:]).max() > max_velocity:
-            status, info = "diverged", f"max |dq| = {np.abs(x[4:]).max():.4g} rad/s exceeds {max_velocity:g}"
-            break
-        if solver.status == "finished":
-            status = "time_limit"
-            break
-    T = np.array(T)
-    Xa = np.array(X).T.copy()
-    return _build_result(controller, plant, T, Xa, events, status, info, t_max, strike_distance,
-                         target_end, label, {"nfev": nfev[0], "accepted": len(T) - 1 - (1 if events else 0)},
+    for name, te, xv in final.events:
+        if name != "phase_end":
+            events.append(Event(name, float(te), xv))
+    if status == "fall":
+        info = hip_min
+    elif status == "singular":
+        info = singular_tol
+        if T.size > 1:       # located inside the run (a start that is already singular is no event)
+            events.append(Event("singular", float(T[-1]), xe.copy()))
+    elif status == "phase_end":
+        status, info = "diverged", f"the hip angle q2 = {xe[1]:.4g} rad left the tabulated range [{lo:.4g}, {hi:.4g}]"
+    elif code == 8:
+        status, info = "step_limit", (f"the bound of {max_steps} integrator steps was reached (max_steps; a"
+                                      f" smaller max_step or a stiffer loop needs more; {limits.LIMITS['steps'].env})")
+    elif code == 9:
+        info = "the state or the torques became non-finite"
+    elif code == 10:
+        info = (f"the integrator's step size collapsed below {Settings().min_step:g} s"
+                f" (max_step = {max_step:g} s)")
+    elif code == 11:
+        info = f"max |dq| = {np.abs(xe[4:]).max():.4g} rad/s exceeds {max_velocity:g}"
+    elif status == "diverged":
+        info = "the integrator failed"
+    return _build_result(controller, plant, T, X, events, status, info, t_max, strike_distance,
+                         target_end, label, stats,
                          dict(options or {}, t_max=t_max, strike_distance=strike_distance,
                               strike_tolerance=strike_tolerance, hip_min=hip_min, max_velocity=max_velocity,
-                              rtol=rtol, atol=atol, max_step=max_step, x0=x0.tolist()))
+                              rtol=rtol, atol=atol, max_step=max_step, sample_step=sample_step,
+                              x0=x0.tolist()))
+
+
+def sample_times(t_end: float, h: float) -> np.ndarray:
+    """``0, h, 2h, ...`` below ``t_end``, then ``t_end`` itself [s], (N,)."""
+    k = max(1, math.ceil(t_end / h - 1e-9)) if t_end > 0 else 0
+    return np.append(h * np.arange(k), t_end) if k else np.array([t_end])
+
+
+def resample(T, X, A, t) -> np.ndarray:
+    """The state at times ``t`` (M,) by quintic Hermite interpolation between stored points.
+
+    Parameters
+    ----------
+    T : array (N,)
+        Stored times [s], increasing (N >= 1), with ``T[0] <= t <= T[-1]``.
+    X : array (2n, N)
+        States ``[q, dq]`` at ``T``.
+    A : array (n, N)
+        Accelerations ``ddq`` at ``T`` (the plant's, from the simulator).
+    t : array (M,)
+
+    Returns
+    -------
+    ndarray (2n, M)
+        ``q``: the quintic Hermite interpolant of ``(q, dq, ddq)`` at both ends of each step
+        (local error O(dt^6)); ``dq``: its time derivative (O(dt^5)); exact at the stored
+        points. On the nominal step (dt up to 1 ms) the interpolation error is below the
+        integrator's own error (tests/test_embedding.py).
+    """
+    T = np.asarray(T, dtype=float)
+    t = np.asarray(t, dtype=float)
+    n = A.shape[0]
+    if T.size == 1:
+        return np.repeat(X[:, :1], t.size, axis=1)
+    j = np.clip(np.searchsorted(T, t, side="right") - 1, 0, T.size - 2)
+    h = T[j + 1] - T[j]
+    s = (t - T[j]) / h
+    s2 = s * s
+    s3 = s2 * s
+    s4 = s3 * s
+    s5 = s4 * s
+    q0, q1, v0, v1, a0, a1 = X[:n, j], X[:n, j + 1], X[n:, j], X[n:, j + 1], A[:, j], A[:, j + 1]
+    # basis on [0, 1]: value, slope, curvature at s = 0 (H0, H1, H2) and at s = 1 (H5, H4, H3)
+    H0, H5 = 1 - 10 * s3 + 15 * s4 - 6 * s5, 10 * s3 - 15 * s4 + 6 * s5
+    H1, H4 = s - 6 * s3 + 8 * s4 - 3 * s5, -4 * s3 + 7 * s4 - 3 * s5
+    H2, H3 = 0.5 * s2 - 1.5 * s3 + 1.5 * s4 - 0.5 * s5, 0.5 * s3 - s4 + 0.5 * s5
+    dH0 = -30 * s2 + 60 * s3 - 30 * s4                # d/ds; dH5 = -dH0
+    dH1 = 1 - 18 * s2 + 32 * s3 - 15 * s4
+    dH4 = -12 * s2 + 28 * s3 - 15 * s4
+    dH2 = s - 4.5 * s2 + 6 * s3 - 2.5 * s4
+    dH3 = 1.5 * s2 - 4 * s3 + 2.5 * s4
+    q = H0 * q0 + H5 * q1 + h * (H1 * v0 + H4 * v1) + h * h * (H2 * a0 + H3 * a1)
+    v = dH0 * (q0 - q1) / h + dH1 * v0 + dH4 * v1 + h * (dH2 * a0 + dH3 * a1)
+    out = np.concatenate([q, v])
+    # stored points exactly (no rounding from the basis at s = 0, 1)
+    hit = np.minimum(np.searchsorted(T, t), T.size - 1)
+    exact = T[hit] == t
+    out[:, exact] = X[:, hit[exact]]
+    return out
 
 
 def _build_result(controller, plant, T, X, events, status, info, t_max, d, target_end, label, stats, options):
@@ -315,11 +375,12 @@ def _build_result(controller, plant, T, X, events, status, info, t_max, d, targe
     err = np.empty((4, N))
     derr = np.empty((4, N))
     ref = controller.reference
+    R = ref.acrobot_states(T)
     for j in range(N):
         q, dq = X[:4, j], X[4:, j]
         c = controller.terms_compiled(T[j], X[:, j])
         tau[:, j], xi[:, j], xr[:, j], w[:, j], det[j] = c.tau, c.xi, c.xi_ref, c.w, c.det_beta
-        r1, r2, rd1, rd2 = ref.acrobot_state(T[j])
+        r1, r2, rd1, rd2 = R[:, j]
         err[:, j] = (c.xi[4], c.xi[6], q[0] - r1, q[1] - r2)
         derr[:, j] = (c.xi[5], c.xi[7], dq[0] - rd1, dq[1] - rd2)
     if target_end is None:

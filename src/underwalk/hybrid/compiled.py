@@ -24,10 +24,13 @@ _SEEN: set = set()
 
 def phase_module(model, controller):
     """The compiled phase module for ``model``'s structure and ``controller``'s template."""
-    key = (model.kernel_path.stem, str(controller.template))
+    # a controller may bring several template files (``templates``, concatenated in order, the last
+    # one providing the plug-in interface), e.g. its own compiled kernels and then the plug-in
+    templates = tuple(getattr(controller, "templates", ()) or (controller.template,))
+    key = (model.kernel_path.stem, tuple(str(t) for t in templates))
     if key not in _SEEN and sys.stderr.isatty():
         print(f"underwalk: preparing the compiled simulator for {model.name} / {controller.name}"
               " (first use compiles, about 10 s; later runs load it from the cache)", file=sys.stderr)
     _SEEN.add(key)
-    return templated_module(model, (controller.template, INTEGRATOR_TEMPLATE), "underwalk_hyb", _IMPORTS,
+    return templated_module(model, templates + (INTEGRATOR_TEMPLATE,), "underwalk_hyb", _IMPORTS,
                             extra_sources=(_HERE.parent / "constraints" / "_compiled.py",))

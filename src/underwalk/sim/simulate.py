@@ -262,6 +262,9 @@ class Simulator:
                                  max_velocity=float(stop.max_velocity), singular_tol=float(stop.singular_tol))
         self.phase = PhaseSimulator(model, self.controller, stop_guards(model, stop), self.settings, slope=slope)
         self.same = self.phase.same
+        # what the run was asked to do, built once (dataclasses.asdict costs ~0.3 ms a call)
+        self._options = {"gains": asdict(self.gains), "stop": asdict(self.stop), "t_max": self.t_max,
+                         "rtol": self.rtol, "atol": self.atol, "constraints": self.constraints.name}
 
     def integrate(self, x0):
         """The raw compiled call: returns the phase integrator's output tuple."""
@@ -288,8 +291,7 @@ class Simulator:
                              events, self.gains),
             label=label, target_end=target_end, stats=stats,
             error_names=self.controller.output_names,
-            options={"gains": asdict(self.gains), "stop": asdict(self.stop), "t_max": self.t_max,
-                     "rtol": self.rtol, "atol": self.atol, "constraints": self.constraints.name,
+            options={**self._options, "gains": dict(self._options["gains"]), "stop": dict(self._options["stop"]),
                      "x0": x0.tolist()},
             strike_distance=self.stop.strike_distance,
         )

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import stat
 from numbers import Complex, Integral, Real
 
@@ -19,7 +20,14 @@ import numpy as np
 from .errors import ConfigError, ParameterError
 
 __all__ = ["finite_float", "number", "integer", "flag", "vector", "choice", "conflict", "show",
-           "read_text_file"]
+           "read_text_file", "one_line"]
+
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
+
+
+def one_line(message: str) -> str:
+    """``message`` with control characters (newlines in a key, NUL, ...) shown as escapes: one line."""
+    return _CONTROL.sub(lambda m: repr(m.group())[1:-1], message)
 
 
 def show(value) -> str:

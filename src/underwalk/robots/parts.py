@@ -193,10 +193,9 @@ def load_parts(path: str | Path | None = None) -> PartsSpec:
         raise ConfigError(f"{src}: not valid TOML here: arrays or tables nested too deeply for the parser") from None
     try:
         return _build(data, path, src)
-    except ConfigError:
-        raise
     except UnderwalkError as exc:
-        raise ConfigError(f"{src}: {exc}") from None
+        msg = V.one_line(str(exc))
+        raise ConfigError(msg if msg.startswith(src) else f"{src}: {msg}") from None
 
 
 def _build(data: dict, path: Path, src: str) -> PartsSpec:
@@ -206,7 +205,8 @@ def _build(data: dict, path: Path, src: str) -> PartsSpec:
     segs_raw = data.get("segments")
     if not segs_raw:
         raise ConfigError(f"{src}: [segments] is missing or empty")
-    _check_keys(segs_raw, set(segs_raw), "segments", src)
+    if not isinstance(segs_raw, dict):
+        raise ConfigError(f"{src}: segments = {V.show(segs_raw)}: must be a table of segments")
     limits.check("links", len(segs_raw), f"{src}: [segments] has {len(segs_raw)} segments, which")
     segments = {}
     for sname, sd in segs_raw.items():

@@ -249,10 +249,8 @@ def check_scenario_data(data, src: str = "<memory>") -> None:
     """
     try:
         _check(data, src)
-    except ConfigError:
-        raise
     except UnderwalkError as exc:
-        msg = str(exc)
+        msg = V.one_line(str(exc))
         raise ConfigError(msg if msg.startswith(src) else f"{src}: {msg}") from None
 
 

@@ -1,11 +1,11 @@
 """Bounds on everything a user can make huge, and how to raise them deliberately.
 
 Every size a user controls (runs in a sweep, ``--repeat``, points of a
-constraint, polynomial degree, links in a parts file, input file size) and
-every loop a run can spend time in (integrator steps, wall-clock time) has a
-bound here. Going past a bound is an error (or, for the step and wall-time
-bounds of a running simulation, a status) whose message names the bound and
-the environment variable that raises it, e.g.::
+constraint, polynomial degree, links, input file size) and every loop a run
+can spend time in (integrator steps) has a bound here. Going past a bound is
+an error (for the step bound of a running simulation: the status
+``step_limit``) whose message names the bound and the environment variable
+that raises it, e.g.::
 
     UNDERWALK_MAX_SWEEP_RUNS=50000 underwalk sweep ...
 
@@ -53,7 +53,6 @@ LIMITS: dict[str, Limit] = {lim.name: lim for lim in (
     Limit("file_bytes", 1 << 20, "UNDERWALK_MAX_FILE_BYTES", "size of a scenario or parts file [bytes]"),
     Limit("steps", 200_000, "UNDERWALK_MAX_STEPS",
           "integrator steps of one run (also t_max / max_step, checked before the run)"),
-    Limit("wall_time", 300.0, "UNDERWALK_MAX_WALL_TIME", "wall-clock time of one embedding run [s]", integer=False),
     Limit("gain", 1e9, "UNDERWALK_MAX_GAIN",
           "error-dynamics gains k1 [1/s^2] and k2 [1/s], also omega^2 and knee_omega^2: poles faster than"
           " an explicit integrator can follow within a step", integer=False),

@@ -13,13 +13,19 @@ A scenario file has the tables::
                    kind = "bezier": control, q1_start, q1_end
                    kind = "spline": points, bc ("not-a-knot"|"natural"|"clamped")
                    kind = "constant": value
-    [initial]      q, dq (rad, rad/s, robot coordinates), project (bool)
-    [control]      gain (thesis reading k1 = k2 = gain), or k1, k2 (lists), or omega, zeta
+    [initial]      q, dq (rad, rad/s, robot coordinates; both required), project (bool)
+    [control]      one of: gain (thesis reading k1 = k2 = gain); k1 and k2 (lists); omega
+                   (and optionally zeta) for pole placement
     [stop]         see StopRule
     [run]          t_max, rtol, atol, max_step
     [target]       end (the target end posture)
 
-Unknown keys and wrong types are rejected with the key path and the file.
+Unknown keys and wrong types are rejected with the key path and the file,
+and so are values out of their physical range, settings that conflict (both
+named: ``omega`` with ``gain``, ``preset`` beside a ``[constraints.qN]``
+table, ...) and sizes above the bounds of :mod:`underwalk.limits`. The file is
+read safely (no FIFO, device or oversized file; see
+:func:`underwalk._validate.read_text_file`). docs/limits.md lists every check.
 No value is ever evaluated as code.
 """
 

@@ -24,6 +24,7 @@ COMMANDS: list[str] = [
     "walk",
     "gait",
     "export",
+    "tune",
 ]
 
 

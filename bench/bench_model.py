@@ -5,6 +5,7 @@ Run from the repository root::
     python bench/bench_model.py            # table, PASS/MISS per target
     python bench/bench_model.py --json     # the same numbers as JSON
     python bench/bench_model.py --quick    # fewer repeats (a smoke run)
+    python bench/bench_model.py --large 10,12   # also cold builds of 10- and 12-link chains
 
 Every per-call row is the median over ``--repeat`` repeats of a timeit loop
 whose length is chosen by ``timeit.Timer.autorange`` (at least 0.2 s per
@@ -37,6 +38,9 @@ cold start a fresh Python process with an empty ``UNDERWALK_CACHE_DIR``:
            derivation, code generation and numba compilation.
 warm start the same in a second process with the same cache directory
            (generated module and numba's compiled code found on disk).
+large      (``--large 10,12``) a cold build of an n-link ``planar_chain`` in a
+           fresh process: generation, numba compilation of the forward
+           dynamics and of the mass matrix, and the symbolic derivation.
 
 Start-up rows report the time measured inside the subprocess (the target
 applies to it) and the whole subprocess wall time seen by this process (adds
@@ -340,6 +344,49 @@ def startup(n_cold: int, n_warm: int, attempts: int = 3) -> dict:
     return {"cold": summary(cold), "warm": summary(warm)}
 
 
+LARGE_SCRIPT = textwrap.dedent("""
+    import time
+    t0 = time.perf_counter()
+    import json
+    import numpy as np
+    import underwalk as uw
+    n = {n}
+    t1 = time.perf_counter()
+    m = uw.planar_chain([0.3] * n, [1.0] * n, [0.15] * n, [0.01] * n)
+    t2 = time.perf_counter()
+    q = np.linspace(0.1, 0.5, n)
+    dq = np.linspace(-1.0, 1.0, n)
+    m.forward_dynamics(q, dq)
+    t3 = time.perf_counter()
+    m.mass_matrix(q)
+    t4 = time.perf_counter()
+    m.symbolic
+    t5 = time.perf_counter()
+    print(json.dumps({{"n": n, "import": t1 - t0, "generate": t2 - t1, "compile_forward_dynamics": t3 - t2,
+                      "compile_mass_matrix": t4 - t3, "derive_symbolic": t5 - t4,
+                      "module_kB": m.kernel_path.stat().st_size / 1024, "generated": bool(m.generated)}}))
+""")
+
+
+def large_chains(sizes) -> list[dict]:
+    """Cold build of n-link chains, each in a fresh process with an empty cache: generate, compile, derive."""
+    out = []
+    for n in sizes:
+        with tempfile.TemporaryDirectory(prefix="underwalk-bench-") as cache:
+            env = dict(os.environ, UNDERWALK_CACHE_DIR=cache, UNDERWALK_MAX_LINKS=str(max(n, 12)))
+            env.pop("NUMBA_CACHE_DIR", None)
+            t = time.perf_counter()
+            res = subprocess.run([sys.executable, "-c", LARGE_SCRIPT.format(n=n)], env=env, capture_output=True,
+                                 text=True)
+            whole = time.perf_counter() - t
+        if res.returncode != 0:
+            raise RuntimeError(f"{n}-link subprocess failed:\n{res.stderr}")
+        row = json.loads(res.stdout.strip().splitlines()[-1])
+        row["whole"] = whole
+        out.append(row)
+    return out
+
+
 # ----------------------------------------------------------------------------- main
 
 
@@ -422,6 +469,9 @@ def run(args) -> dict:
         for key in ("cold", "warm"):
             st[key].pop("ddq")
 
+    if args.large:
+        results["large"] = large_chains(args.large)
+
     base = rows["baseline"]["median"]
     for r in rows.values():
         r["speedup"] = base / r["median"]
@@ -493,6 +543,14 @@ def print_table(info: dict, res: dict) -> None:
             print(f"  {key} ({s['runs']} runs, median): import {fmt_time(s['import'])}, "
                   f"construct {fmt_time(s['construct'])}, first call {fmt_time(s['first_call'])}; "
                   f"sympy imported: {s['sympy_imported']}")
+    if res.get("large"):
+        print()
+        print("large chains, cold (fresh process, empty cache)   generate  compile fd  compile D  derive (SymPy)"
+              "  whole process")
+        for r in res["large"]:
+            print(f"  {r['n']:2d} links ({r['module_kB']:.0f} kB module){'':21s}{fmt_time(r['generate']):>8}"
+                  f"  {fmt_time(r['compile_forward_dynamics']):>10}  {fmt_time(r['compile_mass_matrix']):>9}"
+                  f"  {fmt_time(r['derive_symbolic']):>14}  {fmt_time(r['whole']):>13}")
     print()
     print("agreement with the kernel, max |ddq - ddq_kernel| [rad/s^2]: "
           + ", ".join(f"{k} {v:.1e}" for k, v in res["agreement"].items()))
@@ -517,6 +575,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-startup", action="store_true", help="skip the start-up subprocesses")
     ap.add_argument("--no-pinocchio", action="store_true", help="skip the Pinocchio row")
     ap.add_argument("--quick", action="store_true", help="fewer repeats: a smoke run, not a measurement")
+    ap.add_argument("--large", type=lambda t: [int(v) for v in t.split(",") if v], default=[],
+                    metavar="N,N", help="also time a cold build of these chain sizes, e.g. --large 10,12")
     args = ap.parse_args(argv)
     if args.quick:
         args.repeat, args.min_time, args.loop_n, args.cold_runs, args.warm_runs = 3, 0.05, 100_000, 1, 1

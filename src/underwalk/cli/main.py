@@ -133,7 +133,11 @@ def _simulate(args) -> int:
                              " foot strike")
     out = prepare_out_dir(args.out, "--out") if args.out is not None else None     # before any work
     overrides = {"foot_strike": False, "scuff": "continue"} if args.no_strike else {}
-    run = sc.prepare(dq1=dq1, gain=gain, t_max=t_max, stop_overrides=overrides)
+    try:
+        run = sc.prepare(dq1=dq1, gain=gain, t_max=t_max, stop_overrides=overrides)
+    except UnderwalkError as exc:             # name the flags, not the internal override names
+        raise type(exc)(str(exc).replace("t_max (override)", "--t-max").replace("dq1 (override)", "--dq1")
+                        .replace("gain (override)", "--gain")) from None
     result = run()                      # compiles on the first call
     times = []
     for _ in range(repeat):

@@ -235,12 +235,12 @@ def _check_control(ctl: dict, src: str) -> None:
         limits.check("gain", k2, f"{src}: control.zeta, control.omega: k2 = 2 zeta omega = {k2:g}")
 
 
-def _check_steps(data: dict, src: str, method: str) -> None:
+def _check_steps(data: dict, src: str, method: str, names=("run.t_max", "run.max_step")) -> None:
     run = {**_RUN_DEFAULTS[method], **data.get("run", {})}
     n = float(run["t_max"]) / float(run["max_step"])
     bound = limits.get("steps")
     if n > bound:
-        raise ConfigError(f"{src}: run.t_max = {run['t_max']:g} s with run.max_step = {run['max_step']:g} s needs at"
+        raise ConfigError(f"{src}: {names[0]} = {run['t_max']:g} s with {names[1]} = {run['max_step']:g} s needs at"
                           f" least {n:.3g} steps, above the bound of {bound:g} integrator steps; raise max_step,"
                           f" lower t_max, or set {limits.LIMITS['steps'].env} (docs/limits.md)")
 
@@ -415,7 +415,9 @@ class Scenario:
                     raise ConfigError(f"{src}: unknown run option {key!r} (allowed: {', '.join(_SCHEMA['run'])})")
                 _SCHEMA["run"][key](f"{key} (override)", val)
                 run[key] = float(val)
-            _check_steps({"run": run}, src, self.method)
+            _check_steps({"run": run}, src, self.method,
+                         ("t_max (override)" if t_max is not None else "run.t_max",
+                          "max_step (override)" if "max_step" in kwargs else "run.max_step"))
         except ConfigError:
             raise
         except UnderwalkError as exc:

@@ -75,7 +75,7 @@ class TuneSession:
         from ..sim.scenario import Scenario
 
         data = P.merge_tables(self.scenario.data, tables, expanded=self.expanded)
-        return Scenario(data, self.scenario.source, _robot=self.model)
+        return Scenario(data, P.PAGE_SOURCE, _robot=self.model)
 
     @staticmethod
     def steps_of(sc) -> int:
@@ -136,7 +136,7 @@ class TuneSession:
         head = (f"# saved by underwalk tune from {self.scenario.source}\n"
                 f"# reproduce: underwalk {'walk' if self.steps_of(sc) > 1 or sc.method == 'passive' else 'simulate'}"
                 " THIS_FILE --json\n")
-        return {"type": "saved", "toml": head + sc.to_toml(), "filename": f"{sc.name}-tuned.toml"}
+        return {"type": "saved", "toml": head + sc.to_toml(), "filename": f"{self.scenario.name}-tuned.toml"}
 
 
 def _origin_ok(websocket) -> bool:

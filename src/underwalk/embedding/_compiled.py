@@ -1,10 +1,14 @@
-"""Build (and cache) the compiled Acrobot-embedding kernels of one model structure.
+"""Build (and cache) the compiled Acrobot-embedding kernels of one model structure (the reference's).
 
-The same pattern as :mod:`underwalk.sim.compiled`
+The same pattern as :mod:`underwalk.hybrid.compiled`
 (:func:`underwalk.model.codegen.templated_module`): ``_kernel_template.py``
 with an import of the model's generated kernels and of the constraint
 evaluator prepended, cached under a name that hashes the model structure,
 the template and the evaluator; numba caches the machine code beside it.
+Used for the pseudo-passive reference (``reference_rhs``); the controller's
+law runs in the hybrid simulator's module, where the same template is
+concatenated with the plug-in ``_plugin_template.py``
+(:class:`~underwalk.embedding.controller.EmbeddingController`).
 """
 
 from __future__ import annotations

@@ -6,6 +6,7 @@ Run from the repository root::
     python bench/bench_model.py --json     # the same numbers as JSON
     python bench/bench_model.py --quick    # fewer repeats (a smoke run)
     python bench/bench_model.py --large 10,12   # also cold builds of 10- and 12-link chains
+    python bench/bench_model.py --compile 3     # also numba compile times of the kernels
 
 Every per-call row is the median over ``--repeat`` repeats of a timeit loop
 whose length is chosen by ``timeit.Timer.autorange`` (at least 0.2 s per
@@ -38,6 +39,12 @@ cold start a fresh Python process with an empty ``UNDERWALK_CACHE_DIR``:
            derivation, code generation and numba compilation.
 warm start the same in a second process with the same cache directory
            (generated module and numba's compiled code found on disk).
+compile    (``--compile 3``) numba's compile time (process CPU) of the kernels
+           as a simulator uses them: ``mass_bias_into`` and
+           ``forward_dynamics_into`` inlined into a caller, the three
+           allocating kinematics kernels, ``plant_solve_into``, and the
+           allocation-free ``foot_state`` / ``joint_point``; after numba's
+           own one-time start-up; fresh process and cache per run.
 large      (``--large 10,12``) a cold build of an n-link ``planar_chain`` in a
            fresh process: generation, numba compilation of the forward
            dynamics and of the mass matrix, and the symbolic derivation.
@@ -368,6 +375,69 @@ LARGE_SCRIPT = textwrap.dedent("""
 """)
 
 
+COMPILE_SCRIPT = textwrap.dedent("""
+    import json, math, time
+    import numpy as np
+    from numba import njit
+    import underwalk as uw
+
+    @njit(cache=False, error_model="numpy")
+    def _warm(x):          # numba's one-time start-up (target context, np.empty, math) outside the timings
+        a = np.empty(2)
+        a[0] = math.sin(x[0])
+        a[1] = math.sqrt(x[1])
+        return a
+
+    _warm(np.ones(2))
+    k = uw.robots.four_link_ctu().kernels
+    mbi, fdi, psi, fs, jp = (k.mass_bias_into, k.forward_dynamics_into, k.plant_solve_into, k.foot_state,
+                             k.joint_point)
+
+    @njit(cache=False, error_model="numpy")
+    def uses_dynamics(q, dq, u, p, D, h, out):
+        mbi(q, dq, p, D, h)
+        fdi(q, dq, u, p, out)
+        return out[0] + D[0, 0] + h[0]
+
+    @njit(cache=False, error_model="numpy")
+    def uses_solve(D, h, u, out):
+        psi(D, h, u, out)
+
+    @njit(cache=False, error_model="numpy")
+    def uses_scalar(q, dq, p):
+        x, y, vx, vy = fs(q, dq, p)
+        a, b = jp(q, p, 2)
+        return x + y + vx + vy + a + b
+
+    q, p, u = np.zeros(4), np.ones(17), np.zeros(3)
+    D, h, out = np.zeros((4, 4)), np.zeros(4), np.zeros(4)
+    t = [time.process_time()]
+    uses_dynamics(q, q, u, p, D, h, out); t.append(time.process_time())
+    k.foot_position(q, p); k.joint_positions(q, p); k.foot_velocity(q, q, p); t.append(time.process_time())
+    uses_solve(D, h, u, out); t.append(time.process_time())
+    uses_scalar(q, q, p); t.append(time.process_time())
+    keys = ("mass_bias_into + forward_dynamics_into, inlined", "foot_position + joint_positions + foot_velocity",
+            "plant_solve_into, inlined", "foot_state + joint_point, inlined")
+    print(json.dumps({key: t[i + 1] - t[i] for i, key in enumerate(keys)}))
+""")
+
+
+def compile_times(runs: int) -> dict:
+    """numba compile CPU time of the CTU kernels as a simulator uses them; fresh process and cache each run."""
+    rows: dict = {}
+    for _ in range(runs):
+        with tempfile.TemporaryDirectory(prefix="underwalk-bench-") as cache:
+            env = dict(os.environ, UNDERWALK_CACHE_DIR=cache)
+            env.pop("NUMBA_CACHE_DIR", None)
+            res = subprocess.run([sys.executable, "-c", COMPILE_SCRIPT], env=env, capture_output=True, text=True)
+        if res.returncode != 0:
+            raise RuntimeError(f"compile-time subprocess failed:\n{res.stderr}")
+        for key, v in json.loads(res.stdout.strip().splitlines()[-1]).items():
+            rows.setdefault(key, []).append(v)
+    return {key: {"median": statistics.median(v), "min": min(v), "max": max(v), "runs": len(v)}
+            for key, v in rows.items()}
+
+
 def large_chains(sizes) -> list[dict]:
     """Cold build of n-link chains, each in a fresh process with an empty cache: generate, compile, derive."""
     out = []
@@ -471,6 +541,8 @@ def run(args) -> dict:
 
     if args.large:
         results["large"] = large_chains(args.large)
+    if args.compile:
+        results["compile"] = compile_times(args.compile)
 
     base = rows["baseline"]["median"]
     for r in rows.values():
@@ -543,6 +615,11 @@ def print_table(info: dict, res: dict) -> None:
             print(f"  {key} ({s['runs']} runs, median): import {fmt_time(s['import'])}, "
                   f"construct {fmt_time(s['construct'])}, first call {fmt_time(s['first_call'])}; "
                   f"sympy imported: {s['sympy_imported']}")
+    if res.get("compile"):
+        print()
+        print(f"{'numba compile, process CPU time (fresh cache each run)':<{w}}  {'median':>9}  {'min':>9}  {'max':>9}")
+        for key, r in res["compile"].items():
+            print(f"{key:<{w}}  {fmt_time(r['median']):>9}  {fmt_time(r['min']):>9}  {fmt_time(r['max']):>9}")
     if res.get("large"):
         print()
         print("large chains, cold (fresh process, empty cache)   generate  compile fd  compile D  derive (SymPy)"
@@ -575,6 +652,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-startup", action="store_true", help="skip the start-up subprocesses")
     ap.add_argument("--no-pinocchio", action="store_true", help="skip the Pinocchio row")
     ap.add_argument("--quick", action="store_true", help="fewer repeats: a smoke run, not a measurement")
+    ap.add_argument("--compile", type=int, default=0, metavar="RUNS",
+                    help="also time numba's compilation of the kernels as a simulator uses them (RUNS processes)")
     ap.add_argument("--large", type=lambda t: [int(v) for v in t.split(",") if v], default=[],
                     metavar="N,N", help="also time a cold build of these chain sizes, e.g. --large 10,12")
     args = ap.parse_args(argv)

@@ -69,7 +69,8 @@ class Gains:
             return self
         if len(set(self.k1)) == 1 and len(set(self.k2)) == 1:   # the same gain for every joint
             return Gains(self.k1[:1] * k, self.k2[:1] * k)
-        raise ParameterError(f"gains have {len(self.k1)} entries but there are {k} constraints")
+        raise ParameterError(f"gains k1, k2 have {len(self.k1)} entries but there are {k} constraints"
+                             " (one per actuated joint; or give one value for all)")
 
 
 @dataclass(frozen=True)

@@ -8,8 +8,11 @@ self-contained ``report.html``) sets each observation of the thesis (notes
 section 5) against what underwalk computes.
 
 The sweep resumes: each finished run's summary is kept in ``runs/`` under a
-key of its specification and of the package version; an interrupted
-``reproduce`` picks up where it stopped (``--fresh`` recomputes).
+key that hashes everything deciding its result (:meth:`RunSpec.key`,
+:mod:`underwalk.report.runs`: the specification, the scenario's values, the
+robot data, the constraints and the simulation-path sources); an interrupted
+``reproduce`` picks up where it stopped (``--fresh`` recomputes), and a
+damaged file in ``runs/`` is reported and recomputed.
 """
 
 from __future__ import annotations

@@ -1,0 +1,331 @@
+"""Sampled-data control: the controller runs every T_s on estimated states; the plant integrates in between.
+
+:class:`SampledPhase` is a continuous phase of the hybrid system under a
+digital controller (Astrom & Wittenmark, Computer-Controlled Systems, ch. 2:
+zero-order hold). At each sample instant ``t_k = t0 + k T_s``:
+
+1. the sensor (:class:`underwalk.control.sensors.Sensor`) turns the true state
+   into the estimate ``(q_est, dq_est)`` (quantization, noise, velocity estimation);
+2. the controller (any :class:`underwalk.control.Controller`) computes the
+   command ``tau_c = controller(t_k, q_est, dq_est)``;
+3. the actuator (:class:`underwalk.control.actuators.Actuator`) saturates it to
+   the motor torque ``tau_m``; with ``delay_samples = 1`` the torque applied on
+   ``[t_k, t_{k+1})`` is the one computed at ``t_{k-1}`` (one sample of
+   computation delay; on the first interval of a run the one computed at ``t_0``);
+4. a compiled phase of the plant with the torque held (plus the actuator's
+   friction and reflected rotor inertia, :class:`~underwalk.control.actuators.HeldTorque`)
+   integrates to ``t_{k+1}`` (:meth:`PhaseSimulator.run` with ``t_max = t_{k+1}``):
+   the guards locate exactly inside each interval.
+
+The loop is bounded: at most ``ceil((t_max - t0) / T_s)`` intervals, and
+``Settings.max_points`` stored points over the run (then ``diverged``, as a
+continuous phase that uses up its steps); it ends with the status of the
+interval that stopped it (a guard, ``time_limit`` at ``t_max``, ``diverged``,
+or ``singular`` when the controller's health number at a sample is below
+``singular_tol``).
+
+Guards at interval boundaries: the first interval keeps the guards' start
+checks (``at_start``: a run that starts past a guard ends at once); later
+intervals have them off, since their start is the previous interval's end, where
+a crossing was already judged (``g <= 0`` at an interval's end is a crossing
+of that interval; the next starts with ``g_old = g <= 0`` and cannot cross again).
+
+The sample grid restarts at each run's ``t0`` (each step of a walk): the impact
+triggers a sample. Each sample instant inside a run is stored twice, with the
+torque before and after the jump (the left and right limits of the zero-order
+hold), so the stored torque trace is the staircase itself.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..control.actuators import Actuator, HeldTorque
+from ..control.python import PythonController
+from ..control.sensors import Sensor
+from ..errors import ParameterError
+from ..model.dynamics import _vec
+from .phase import PhaseRun, PhaseSimulator, Settings
+
+__all__ = ["SampledPhase", "SampledRun", "perturbed_plant", "MIN_PERIOD", "MAX_PERIOD"]
+
+#: the largest sample period accepted [s] (a walking step lasts 0.1-1 s)
+MAX_PERIOD = 0.1
+#: the smallest [s]: 10 MHz, beyond any robot's controller (each sample costs ~0.1 ms of simulation)
+MIN_PERIOD = 1e-7
+#: the most stored points of one interval (an interval of 1 ms at the 1e-14 s minimal step would need 1e11)
+_INTERVAL_POINTS = 20_000
+
+
+@dataclass
+class SampledRun(PhaseRun):
+    """A :class:`PhaseRun` of a sampled loop, with what happened at the samples.
+
+    Extra attributes (K samples)
+    ----------------------------
+    samples : ndarray (K,)
+        Sample instants [s].
+    tau_cmd, tau_motor : ndarray (m, K)
+        The controller's command and the motor torque held from that sample (after saturation
+        and delay) [N m]. ``tau`` of the PhaseRun is the applied joint torque (motor torque
+        minus friction) at the stored points.
+    q_est, dq_est, dq_true : ndarray (n, K)
+        The controller's estimates and the true velocity at the samples.
+    saturated : ndarray (m, K) bool
+        Which joints' commands exceeded their limit.
+    """
+
+    samples: np.ndarray = field(default_factory=lambda: np.empty(0))
+    tau_cmd: np.ndarray = field(default_factory=lambda: np.empty((0, 0)))
+    tau_motor: np.ndarray = field(default_factory=lambda: np.empty((0, 0)))
+    q_est: np.ndarray = field(default_factory=lambda: np.empty((0, 0)))
+    dq_est: np.ndarray = field(default_factory=lambda: np.empty((0, 0)))
+    dq_true: np.ndarray = field(default_factory=lambda: np.empty((0, 0)))
+    saturated: np.ndarray = field(default_factory=lambda: np.empty((0, 0), dtype=bool))
+
+    @property
+    def saturated_samples(self) -> int:
+        """Samples at which at least one joint's command was clipped."""
+        return int(np.any(self.saturated, axis=0).sum()) if self.saturated.size else 0
+
+
+class _Evaluator:
+    """``(tau, health)`` of a controller at one state, through its compiled core when it has one.
+
+    The same compiled ``control`` function as :meth:`Controller.__call__` (bit for bit), without
+    the per-call allocations; a :class:`PythonController` (or one without a model) is called as
+    ``controller(t, q, dq)`` with health 1 (nan when a torque is not finite).
+    """
+
+    def __init__(self, controller, n: int, m: int):
+        self.controller = controller
+        self.n = n
+        self.fast = controller.model is not None and not isinstance(controller, PythonController)
+        if self.fast:
+            self.mod = controller._module()
+            self.cd = controller._data_cached(controller.model)
+            self.ws = self.mod.make_work(self.cd)
+            self.D = np.empty((n, n))
+            self.h = np.empty(n)
+            self.tau = np.empty(m)
+            self.x = np.empty(2 * n)
+
+    def __call__(self, t: float, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, float]:
+        if not self.fast:
+            tau = np.asarray(self.controller(t, q, dq), dtype=np.float64).reshape(-1)
+            return tau, (1.0 if np.all(np.isfinite(tau)) else math.nan)
+        n = self.n
+        self.x[:n] = q
+        self.x[n:] = dq
+        r = self.mod.control(float(t), self.x, self.cd, self.ws, self.D, self.h, self.tau)
+        return self.tau.copy(), float(r)
+
+    def outputs_along(self, T: np.ndarray, X: np.ndarray):
+        """The controller's outputs, rates and decoupling term at the true states (k, N), (k, N), (N,)."""
+        npts = T.size
+        if not self.fast:
+            return np.empty((0, npts)), np.empty((0, npts)), np.full(npts, math.nan)
+        model = self.controller.model
+        Xs = np.ascontiguousarray(X.T)
+        _, E, dE, den, _ = self.mod.along(T, Xs, npts, model.p, True, np.array(model.actuated_indices, np.int64),
+                                          self.cd)
+        return E, dE, den
+
+
+class SampledPhase:
+    """A continuous phase under a sampled-data controller (see the module docstring).
+
+    Parameters
+    ----------
+    plant : Model
+        The true robot (may differ from the controller's model: model error).
+    controller : Controller
+        Any :mod:`underwalk.control` controller, called as ``controller(t, q_est, dq_est)``.
+    guards : sequence of Guard
+    settings : Settings
+    slope : float
+        Ground slope [rad].
+    rate : float
+        The sample period T_s [s] (1e-3: a 1 kHz controller), in [1e-7, 0.1].
+    delay_samples : {0, 1}
+        Samples of computation delay.
+    sensor : Sensor, optional
+        Default: the true state.
+    actuator : Actuator, optional
+        Default: the command is the torque.
+    phase : array (n,), optional
+        ``c`` of the phase guards; default: the controller's.
+    """
+
+    def __init__(self, plant, controller, guards, settings: Settings | None = None, *, slope: float = 0.0,
+                 rate: float = 1e-3, delay_samples: int = 0, sensor: Sensor | None = None,
+                 actuator: Actuator | None = None, phase=None):
+        settings = settings or Settings()
+        if isinstance(rate, bool) or not isinstance(rate, (int, float, np.floating)) or not math.isfinite(rate) \
+                or not MIN_PERIOD <= rate <= MAX_PERIOD:
+            raise ParameterError(f"rate = {rate!r} s: the sample period T_s in seconds, in [{MIN_PERIOD:g}, {MAX_PERIOD:g}]"
+                                 " (1e-3 s = 1 kHz)")
+        if delay_samples not in (0, 1) or isinstance(delay_samples, bool):
+            raise ParameterError(f"delay_samples = {delay_samples!r}: 0 or 1")
+        if controller.model is not None and controller.model.kernel_path != plant.kernel_path:
+            raise ParameterError("the controller's model must have the same structure as the plant")
+        self.plant, self.controller, self.settings = plant, controller, settings
+        self.period = float(rate)
+        self.delay = int(delay_samples)
+        self.sensor = sensor or Sensor(plant.n)
+        if self.sensor.n != plant.n:
+            raise ParameterError(f"the sensor has {self.sensor.n} coordinates, {plant.name} has {plant.n}")
+        self.actuator = actuator or Actuator(plant.m)
+        self.held = HeldTorque(plant, self.actuator)
+        c = phase if phase is not None else getattr(controller, "phase", None)
+        guards = list(guards)
+        inner = replace(settings, max_points=min(settings.max_points, _INTERVAL_POINTS))
+        self.first = PhaseSimulator(plant, self.held, guards, inner, slope=slope, phase=c)
+        self.rest = PhaseSimulator(plant, self.held, [replace(g, at_start=0) for g in guards], inner, slope=slope,
+                                   phase=c)
+        self.evaluate = _Evaluator(controller, plant.n, plant.m)
+        #: per run: samples, saturated samples, peak |command| and |applied| per joint, max |dq_est - dq|
+        self.history: list[dict] = []
+
+    def describe(self) -> dict:
+        """The loop's settings, JSON-ready."""
+        return {"rate": self.period, "delay_samples": self.delay, "sensor": self.sensor.describe(),
+                "actuator": self.actuator.describe()}
+
+    def report(self) -> dict:
+        """Totals over the runs since construction (or :meth:`reset_history`), JSON-ready."""
+        h = self.history
+        m = self.plant.m
+        peak_c = np.max([r["peak_command"] for r in h], axis=0).tolist() if h else [0.0] * m
+        return {**self.describe(), "runs": len(h), "samples": int(sum(r["samples"] for r in h)),
+                "saturated_samples": int(sum(r["saturated_samples"] for r in h)),
+                "saturated_per_run": [r["saturated_samples"] for r in h], "peak_command": peak_c,
+                "max_velocity_estimate_error": max((r["max_dq_error"] for r in h), default=0.0)}
+
+    def reset_history(self) -> None:
+        self.history = []
+
+    def run(self, q0, dq0, t_max: float, t0: float = 0.0) -> SampledRun:
+        """Run the sampled loop from ``(q0, dq0)`` at ``t0`` to a stopping guard or ``t_max`` [s]."""
+        n, m = self.plant.n, self.plant.m
+        q0 = _vec(q0, n, "q0")
+        dq0 = _vec(dq0, n, "dq0")
+        if not (math.isfinite(t0) and math.isfinite(t_max) and t_max > t0):
+            raise ParameterError(f"t_max = {t_max!r} s: must be finite and > t0 = {t0!r}")
+        T_s = self.period
+        k_max = max(1, math.ceil((t_max - t0) / T_s - 1e-9))     # intervals; the last one ends at t_max
+        self.sensor.reset(q0, dq0, T_s)
+        x = np.concatenate([q0, dq0])
+        t = float(t0)
+        ts, xs, taus, acc, events = [], [], [], [], []
+        S_t, S_c, S_m, S_q, S_dq, S_dt, S_sat = [], [], [], [], [], [], []
+        stats = {"nfev": 0, "accepted": 0, "rejected": 0}
+        points = 0
+        status, code = "time_limit", 5
+        prev = None
+        hold = self.held.hold
+        for k in range(k_max):
+            q, dq = x[:n], x[n:]
+            qe, dqe = self.sensor.measure(q, dq)
+            tau_c, r = self.evaluate(t, qe, dqe)
+            if tau_c.shape != (m,):
+                raise ParameterError(f"{self.controller.name}: returned {tau_c.size} torques, the plant has {m}")
+            if not (math.isfinite(r) and np.all(np.isfinite(tau_c))):
+                status, code = "diverged", 9
+            elif abs(r) < self.settings.singular_tol:
+                status, code = "singular", 7
+            tau_m, sat = self.actuator.apply(tau_c)
+            applied = tau_m if (self.delay == 0 or prev is None) else prev
+            prev = tau_m
+            S_t.append(t)
+            S_c.append(tau_c)
+            S_m.append(applied.copy())
+            S_q.append(qe)
+            S_dq.append(dqe)
+            S_dt.append(dq.copy())
+            S_sat.append(sat)
+            if status != "time_limit":
+                if not ts:      # stopped at the first sample: one stored point
+                    ts.append(np.array([t]))
+                    xs.append(x[:, None].copy())
+                    taus.append(np.full((m, 1), math.nan))
+                    acc.append(np.full((n, 1), math.nan))
+                break
+            hold[:] = applied
+            t_next = t0 + (k + 1) * T_s if k + 1 < k_max else t_max
+            sim = self.first if k == 0 else self.rest
+            run = sim.run(x[:n], x[n:], t_next, t)
+            ts.append(run.t)
+            xs.append(run.x)
+            taus.append(run.tau)
+            acc.append(run.ddq)
+            events.extend(run.events)
+            for key in stats:
+                stats[key] += run.stats[key]
+            points += run.t.size
+            status, code = run.status, run.code
+            if status != "time_limit":
+                break
+            if points > self.settings.max_points:
+                status, code = "diverged", 8
+                stats["step_limit"] = True
+                break
+            x = run.x[:, -1].copy()
+            t = float(run.t[-1])
+            if t_next >= t_max:
+                break
+        T = np.concatenate(ts)
+        X = np.concatenate(xs, axis=1)
+        U = np.concatenate(taus, axis=1)
+        A = np.concatenate(acc, axis=1)
+        E, dE, den = self.evaluate.outputs_along(T, X)
+        sat = np.array(S_sat, dtype=bool).T.reshape(m, -1)
+        stats["samples"] = len(S_t)
+        out = SampledRun(T, X, U, E, dE, den, A, events, status, code, stats,
+                         samples=np.array(S_t), tau_cmd=np.array(S_c).T.reshape(m, -1),
+                         tau_motor=np.array(S_m).T.reshape(m, -1), q_est=np.array(S_q).T.reshape(n, -1),
+                         dq_est=np.array(S_dq).T.reshape(n, -1), dq_true=np.array(S_dt).T.reshape(n, -1),
+                         saturated=sat)
+        stats["saturated_samples"] = out.saturated_samples
+        err = np.abs(out.dq_est - out.dq_true)
+        self.history.append({"samples": len(S_t), "saturated_samples": out.saturated_samples,
+                             "peak_command": np.abs(out.tau_cmd).max(axis=1) if S_t else np.zeros(m),
+                             "max_dq_error": float(err.max()) if err.size and np.all(np.isfinite(err)) else math.nan})
+        return out
+
+
+def perturbed_plant(model, tol: float, seed: int | None = None, name: str | None = None):
+    """A copy of ``model`` with each link parameter scaled by ``(1 + eps)``, ``eps ~ U(-tol, tol)``.
+
+    Length, mass, centre of mass and inertia of every link get their own ``eps``
+    (numpy ``Generator(PCG64(seed))``; ``tol = 0`` returns ``model`` itself).
+    The walker stays symmetric (the legs swap at each impact): link ``i`` and
+    link ``n + 1 - i`` are the same part and get the same error (link
+    ``n + 1 - i`` is link ``i`` read from its other end); a middle link (odd n)
+    keeps its centre of mass at mid-length. The centre of mass is clipped to the
+    link. Gravity and actuation are unchanged.
+    """
+    from ..model.params import ChainParams, Link
+
+    if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not (math.isfinite(tol) and 0 <= tol < 1):
+        raise ParameterError(f"plant_error = {tol!r}: a relative tolerance in [0, 1)")
+    if tol == 0:
+        return model
+    rng = np.random.default_rng(seed)
+    links = list(model.params.links)
+    n = len(links)
+    new = list(links)
+    for i in range((n + 1) // 2):
+        lk = links[i]
+        e = rng.uniform(-tol, tol, 4)
+        L = lk.length * (1 + e[0])
+        com = L / 2 if i == n - 1 - i else min(max(lk.com * (1 + e[2]), 0.0), L)
+        a = Link(L, lk.mass * (1 + e[1]), com, lk.inertia * (1 + e[3]), lk.name)
+        new[i] = a
+        if n - 1 - i != i:
+            new[n - 1 - i] = a.reversed(links[n - 1 - i].name)
+    params = ChainParams(tuple(new), model.params.gravity, model.params.actuated)
+    return model.with_params(params, name or f"{model.name} (perturbed {tol:g}, seed {seed})")

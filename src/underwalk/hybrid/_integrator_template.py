@@ -76,6 +76,18 @@ _A51, _A52, _A53, _A54 = 19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729
 _A61, _A62, _A63, _A64, _A65 = 9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656
 _B1, _B3, _B4, _B5, _B6 = 35 / 384, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84
 _E1, _E3, _E4, _E5, _E6, _E7 = -71 / 57600, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40
+# the same coefficients as tables (row s: stage s), for the stepping loop
+_AT5 = np.array([
+    [0.0, 0.0, 0.0, 0.0, 0.0],
+    [_A21, 0.0, 0.0, 0.0, 0.0],
+    [_A31, _A32, 0.0, 0.0, 0.0],
+    [_A41, _A42, _A43, 0.0, 0.0],
+    [_A51, _A52, _A53, _A54, 0.0],
+    [_A61, _A62, _A63, _A64, _A65],
+])
+_BT5 = np.array([_B1, 0.0, _B3, _B4, _B5, _B6])
+_CT5 = np.array([0.0, _C2, _C3, _C4, _C5, 1.0, 1.0])
+_ET5 = np.array([_E1, 0.0, _E3, _E4, _E5, _E6, _E7])
 # Shampine's quartic dense output, as in scipy.integrate.RK45 (rows: stages, cols: s^1..s^4)
 _P = np.array([
     [1.0, -8048581381 / 2820520608, 8663915743 / 2820520608, -12715105075 / 11282082432],
@@ -134,7 +146,14 @@ def _plant_from(D, h, act, tau, L, f, acc):
         acc[i] = s / L[i, i]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy")
+def _plant_other(x, tau, pp, acc):
+    """acc = D^-1 (B tau - h) of the plant with its own parameters (not inlined: one copy of the model)."""
+    n = N
+    forward_dynamics_into(x[:n], x[n:], tau, pp, acc)
+
+
+@njit(cache=True, error_model="numpy")
 def rhs(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, out):
     """x' = f(t, x) of the closed loop; returns the controller's health number r.
 
@@ -147,7 +166,7 @@ def rhs(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, out):
     if REUSES_MODEL and same:
         _plant_from(D, h, act, tau, L, f, acc)
     else:
-        forward_dynamics_into(x[:n], x[n:], tau, pp, acc)
+        _plant_other(x, tau, pp, acc)
     for i in range(n):
         out[i] = x[n + i]
         out[n + i] = acc[i]
@@ -259,41 +278,47 @@ def _locate(method, gi, x0, hstep, K, F, pp, c, ground, gk, gp, g0, xs):
 
 @njit(cache=True, error_model="numpy")
 def _try_dp5(t, x, hs, K, xs, xn, rtol, atol, pp, same, act, cd, ws, D, h, L, f, acc, tau):
-    """One Dormand-Prince 5(4) trial step: xn, K[1..6]; returns (min |health|, health finite, error norm)."""
+    """One Dormand-Prince 5(4) trial step: xn, K[1..6]; returns (min |health|, health finite, error norm).
+
+    Stage s = 6 evaluates at xn (first same as last). The sums run in the order of the
+    written-out formulas (zero coefficients add exact zeros), so the results are the same
+    floating-point numbers as those of the unrolled form.
+    """
     m = x.shape[0]
-    for i in range(m):
-        xs[i] = x[i] + hs * _A21 * K[0, i]
-    r1 = rhs(t + _C2 * hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[1])
-    for i in range(m):
-        xs[i] = x[i] + hs * (_A31 * K[0, i] + _A32 * K[1, i])
-    r2 = rhs(t + _C3 * hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[2])
-    for i in range(m):
-        xs[i] = x[i] + hs * (_A41 * K[0, i] + _A42 * K[1, i] + _A43 * K[2, i])
-    r3 = rhs(t + _C4 * hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[3])
-    for i in range(m):
-        xs[i] = x[i] + hs * (_A51 * K[0, i] + _A52 * K[1, i] + _A53 * K[2, i] + _A54 * K[3, i])
-    r4 = rhs(t + _C5 * hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[4])
-    for i in range(m):
-        xs[i] = x[i] + hs * (_A61 * K[0, i] + _A62 * K[1, i] + _A63 * K[2, i]
-                             + _A64 * K[3, i] + _A65 * K[4, i])
-    r5 = rhs(t + hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[5])
-    for i in range(m):
-        xn[i] = x[i] + hs * (_B1 * K[0, i] + _B3 * K[2, i] + _B4 * K[3, i]
-                             + _B5 * K[4, i] + _B6 * K[5, i])
-    r6 = rhs(t + hs, xn, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[6])
-    rmin = min(abs(r1), abs(r2), abs(r3), abs(r4), abs(r5), abs(r6))
-    rfin = math.isfinite(r1 + r2 + r3 + r4 + r5 + r6)
+    rmin = math.inf
+    rsum = 0.0
+    for s in range(1, 7):
+        if s == 1:
+            for i in range(m):
+                xs[i] = x[i] + hs * _A21 * K[0, i]
+        elif s < 6:
+            for i in range(m):
+                a = 0.0
+                for j in range(s):
+                    a += _AT5[s, j] * K[j, i]
+                xs[i] = x[i] + hs * a
+        else:
+            for i in range(m):
+                a = 0.0
+                for j in range(6):
+                    a += _BT5[j] * K[j, i]
+                xn[i] = x[i] + hs * a
+        r = rhs(t + _CT5[s] * hs, xn if s == 6 else xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[s])
+        rmin = min(rmin, abs(r))
+        rsum += r
     enorm = 0.0
     finite = True
     for i in range(m):
-        err = hs * (_E1 * K[0, i] + _E3 * K[2, i] + _E4 * K[3, i] + _E5 * K[4, i]
-                    + _E6 * K[5, i] + _E7 * K[6, i])
+        a = 0.0
+        for j in range(7):
+            a += _ET5[j] * K[j, i]
+        err = hs * a
         sc = atol + max(abs(x[i]), abs(xn[i])) * rtol
         enorm += (err / sc) ** 2
         if not math.isfinite(xn[i]) or not math.isfinite(K[6, i]):
             finite = False
     enorm = math.sqrt(enorm / m) if finite else math.inf
-    return rmin, rfin, enorm
+    return rmin, math.isfinite(rsum), enorm
 
 
 @njit(cache=True, error_model="numpy")
@@ -306,23 +331,24 @@ def _try_dop853(t, x, hs, K, xs, xn, rtol, atol, pp, same, act, cd, ws, D, h, L,
     m = x.shape[0]
     rmin = math.inf
     rsum = 0.0
-    for s in range(1, 12):
-        for i in range(m):
-            a = 0.0
-            for j in range(s):
-                a += _A8[s, j] * K[j, i]
-            xs[i] = x[i] + hs * a
-        r = rhs(t + _C8[s] * hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[s])
+    for s in range(1, 13):
+        if s < 12:
+            for i in range(m):
+                a = 0.0
+                for j in range(s):
+                    a += _A8[s, j] * K[j, i]
+                xs[i] = x[i] + hs * a
+            ts = t + _C8[s] * hs
+        else:   # the solution, and its derivative (first same as last)
+            for i in range(m):
+                a = 0.0
+                for j in range(12):
+                    a += _B8[j] * K[j, i]
+                xn[i] = x[i] + hs * a
+            ts = t + hs
+        r = rhs(ts, xn if s == 12 else xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[s])
         rmin = min(rmin, abs(r))
         rsum += r
-    for i in range(m):
-        a = 0.0
-        for j in range(12):
-            a += _B8[j] * K[j, i]
-        xn[i] = x[i] + hs * a
-    r = rhs(t + hs, xn, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[12])
-    rmin = min(rmin, abs(r))
-    rsum += r
     e5 = 0.0
     e3 = 0.0
     finite = True
@@ -593,6 +619,7 @@ def along(T, X, npts, pp, same, act, cd):
     tau = np.empty(nu)
     y = np.empty(k)
     dy = np.empty(k)
+    xd = np.empty(2 * n)
     U = np.empty((nu, npts))
     E = np.empty((k, npts))
     dE = np.empty((k, npts))
@@ -600,17 +627,13 @@ def along(T, X, npts, pp, same, act, cd):
     den = np.empty(npts)
     for j in range(npts):
         x = X[j]
-        control(T[j], x, cd, ws, D, h, tau)
+        rhs(T[j], x, pp, same, act, cd, ws, D, h, L, f, acc, tau, xd)
         den[j] = outputs(T[j], x, cd, ws, y, dy)
-        if REUSES_MODEL and same:
-            _plant_from(D, h, act, tau, L, f, acc)
-        else:
-            forward_dynamics_into(x[:n], x[n:], tau, pp, acc)
         for a in range(nu):
             U[a, j] = tau[a]
         for a in range(k):
             E[a, j] = y[a]
             dE[a, j] = dy[a]
         for i in range(n):
-            A[i, j] = acc[i]
+            A[i, j] = xd[n + i]
     return U, E, dE, den, A

@@ -28,9 +28,17 @@ def phase_module(model, controller):
     # one providing the plug-in interface), e.g. its own compiled kernels and then the plug-in
     templates = tuple(getattr(controller, "templates", ()) or (controller.template,))
     key = (model.kernel_path.stem, tuple(str(t) for t in templates))
-    if key not in _SEEN and sys.stderr.isatty():
-        print(f"underwalk: preparing the compiled simulator for {model.name} / {controller.name}"
-              " (first use compiles, about 10 s; later runs load it from the cache)", file=sys.stderr)
+    mod = templated_module(model, templates + (INTEGRATOR_TEMPLATE,), "underwalk_hyb", _IMPORTS,
+                           extra_sources=(_HERE.parent / "constraints" / "_compiled.py",))
+    if key not in _SEEN and sys.stderr.isatty() and not _machine_code_cached(mod):
+        # said on a terminal only: scripts and tests read stderr for messages of their own
+        print(f"underwalk: compiling the simulator for {model.name} / {controller.name} (once, 10-20 s;"
+              " later runs load it from the cache)", file=sys.stderr, flush=True)
     _SEEN.add(key)
-    return templated_module(model, templates + (INTEGRATOR_TEMPLATE,), "underwalk_hyb", _IMPORTS,
-                            extra_sources=(_HERE.parent / "constraints" / "_compiled.py",))
+    return mod
+
+
+def _machine_code_cached(mod) -> bool:
+    """Whether numba's on-disk cache beside the module holds the integrator's machine code."""
+    cache = Path(mod.__file__).parent / "__pycache__"
+    return any(cache.glob(f"{mod.__name__}.simulate-*.nbi"))

@@ -376,6 +376,10 @@ def test_singular_is_located_where_det_beta_crosses_the_tolerance():
     # located within ~1e-9 s (two 1000-fold refinements of a 1 ms step); |d det beta/dt| ~ 1 N m/rad/s
     assert abs(r.decoupling[-1]) == pytest.approx(0.23, abs=1e-8)
     assert np.all(np.abs(r.decoupling[:-1]) > 0.23)
+    # the step budget runs out while the crossing is being located: still singular, located less sharply
+    short = em.run_embedding(singular_tol=0.23, max_steps=500)
+    assert short.status == "singular" and short.stats["accepted"] == 500
+    assert 1e-3 < short.t[-1] <= r.t[-1]
 
 
 def test_leaving_the_tabulated_hip_range_is_located_and_diverges(ctl):

@@ -246,12 +246,16 @@ def simulate_embedding(controller: EmbeddingController, q0, dq0, *, plant=None, 
     used = 0
     t, x = 0.0, x0
     h, level, t_stop = float(max_step), 0, float(t_max)
+    exhausted = False
     for _ in range(max_steps + 1):
         run = phase_sim(h, max_steps - used + 1).run(x[:4], x[4:], t_stop, t)
         parts.append(run)
         used += run.stats["accepted"]
         t, x = float(run.t[-1]), run.x[:, -1]
         if used >= max_steps or not t < t_max:
+            # the budget ran out while a singularity was being located: it was detected, so the run
+            # ends singular (located less sharply)
+            exhausted = level > 0 and (run.code == 8 or (run.status == "time_limit" and t_stop < t_max))
             break
         if run.status == "singular" and run.t.size > 1 and level < _SINGULAR_REFINE:
             t_stop = min(float(t_max), t + 2.0 * h)
@@ -271,8 +275,8 @@ def simulate_embedding(controller: EmbeddingController, q0, dq0, *, plant=None, 
         X = resample(T, X, A, grid)
         T = grid
     stats = {key: int(sum(p.stats[key] for p in parts)) for key in ("nfev", "accepted", "rejected")}
-    status, info = final.status, ""
-    code = final.code
+    status, info = ("singular", "") if exhausted else (final.status, "")
+    code = 7 if exhausted else final.code
     xe = X[:, -1]
     events = []
     for name, te, xv in final.events:

@@ -870,6 +870,42 @@ def _say(msg: str) -> None:
 PROGRESS_MIN_LINKS = 8
 
 
+_BIG: dict = {}        # generated module name -> number of links, for the compile progress lines
+
+
+def _announce_compiles(name: str, n: int) -> None:
+    """One stderr line when numba starts compiling a kernel of a big model (its first call, no cache yet).
+
+    numba compiles lazily; at 10-12 links a kernel takes seconds, so the
+    user is told which one and that it is cached afterwards. Uses numba's
+    event API (``numba:compile``); kernels found in numba's cache stay quiet.
+    """
+    from numba.core import event
+
+    _BIG[name] = n
+    if getattr(_announce_compiles, "installed", False):
+        return
+
+    class _Listener(event.Listener):
+        def on_start(self, ev):
+            disp = ev.data.get("dispatcher")
+            func = getattr(disp, "py_func", None)
+            mod = getattr(func, "__module__", "")
+            if mod not in _BIG:
+                return
+            src = Path(func.__code__.co_filename)
+            if any((src.parent / "__pycache__").glob(f"{mod}.{func.__qualname__}-*.nbi")):
+                return
+            _say(f"compiling {func.__qualname__} of the {_BIG[mod]}-link model (first use; seconds at this size,"
+                 " cached for later runs)")
+
+        def on_end(self, ev):
+            pass
+
+    event.register("numba:compile", _Listener())
+    _announce_compiles.installed = True
+
+
 def load_kernels(order: tuple[int, ...], actuated: tuple[bool, ...]):
     """Return the compiled kernel module for a chain structure.
 
@@ -899,6 +935,8 @@ def load_kernels(order: tuple[int, ...], actuated: tuple[bool, ...]):
     name = f"underwalk_gen_{key}"
     t0 = time.perf_counter()
     module, path, generated = _load(name, lambda: generate_source(order, actuated))
+    if n >= PROGRESS_MIN_LINKS:
+        _announce_compiles(name, n)
     if generated and n >= PROGRESS_MIN_LINKS:
         _say(f"generated the {n}-link model kernels ({path.stat().st_size // 1024} kB, {time.perf_counter() - t0:.2f} s);"
              " numba compiles each kernel on its first call (seconds each at this size)")

@@ -346,3 +346,22 @@ def test_scalar_kernels_equal_the_array_kernels():
         assert [x, y] == model.foot_position(q).tolist() and [vx, vy] == model.foot_velocity(q, dq).tolist()
         X = model.joint_positions(q)
         assert [list(k.joint_point(q, p, i)) for i in range(5)] == X.tolist()
+
+
+def test_progress_lines_for_big_models(monkeypatch, tmp_path, capfd):
+    """One stderr line per derivation phase, one for the generation, one per kernel numba compiles."""
+    lines = []
+    derive(uw.CHAIN(8), (False,) + (True,) * 7, progress=lines.append)
+    assert [ln.split(" (")[0] for ln in lines] == ["kinetic energy", "mass matrix", "Coriolis matrix", "done"]
+    derive(uw.CHAIN(8), (False,) + (True,) * 7)          # default: on stderr from 8 links on
+    err = capfd.readouterr().err
+    assert err.count("underwalk: 8-link model:") == 4
+    # the kernel messages: lower the threshold instead of compiling a big model here
+    _fresh_cache(monkeypatch, tmp_path)
+    monkeypatch.setattr(codegen, "PROGRESS_MIN_LINKS", 2)
+    module, path, generated = codegen.load_kernels((2, 0, 1), (False, True, True))   # a structure of its own
+    assert generated
+    module.forward_dynamics(np.zeros(3), np.zeros(3), np.zeros(2), np.ones(13))
+    err = capfd.readouterr().err.splitlines()
+    assert len([ln for ln in err if "generated the 3-link model kernels" in ln]) == 1, err
+    assert len([ln for ln in err if "compiling forward_dynamics of the 3-link model" in ln]) == 1, err

@@ -570,12 +570,16 @@ def _install_numba_guard() -> None:
     it. Checking at the point of use costs nothing on a healthy cache
     (validating every file up front cost 0.3 s per warm start).
     """
-    from numba.core import caching
+    try:       # numba's cache-file reader (numba 0.68); another numba without it: no guard, numba's behaviour
+        from numba.core import caching
 
-    cls = caching.IndexDataCacheFile
+        cls = caching.IndexDataCacheFile
+        load_index, load_data = cls._load_index, cls._load_data
+        cls._data_path  # noqa: B018  (used below: fail here, not on the first damaged file)
+    except (ImportError, AttributeError):
+        return
     if getattr(cls, "_underwalk_guard", False):
         return
-    load_index, load_data = cls._load_index, cls._load_data
 
     def ours(path) -> bool:
         path = Path(path)

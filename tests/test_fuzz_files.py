@@ -33,8 +33,9 @@ from underwalk.sim.result import STATUSES
 from underwalk.sim.scenario import _SCHEMA, load_scenario
 
 N = int(os.environ.get("UNDERWALK_FUZZ_EXAMPLES", "25"))
-#: one scenario run simulates at most t_max = 0.3 s here: a few ms of work
-WALL = 60.0
+#: generous: a call simulates at most 0.3 s of motion (milliseconds of work), but the first call of a
+#: kernel on a cold code cache also derives and compiles it (tens of seconds on a shared 2-core machine)
+WALL = 300.0
 FUZZ = settings(max_examples=N, deadline=None, derandomize=os.environ.get("UNDERWALK_FUZZ_RANDOM") is None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture,
                                        HealthCheck.data_too_large])
@@ -150,6 +151,11 @@ def mutated_parts(draw):
         if where == "top":
             data[draw(st.sampled_from(["robot", "segments", "extra"]))] = draw(value)
             continue
+        if not isinstance(data.get("robot"), dict) or not isinstance(data.get("segments"), dict) \
+                or not isinstance(data["segments"].get("shank"), dict) \
+                or not isinstance(data["segments"]["shank"].get("parts"), list) \
+                or len(data["segments"]["shank"]["parts"]) < 5:
+            continue                          # (an earlier mutation replaced the table this one would edit)
         tbl = (data["robot"] if where == "robot" else data["segments"]["shank"]["parts"][draw(st.integers(0, 4))]
                if where == "part" else data["segments"].get(where))
         if not isinstance(tbl, dict):

@@ -109,6 +109,14 @@ def _control_args(args, sc):
     return sc
 
 
+def _as_flags(exc: UnderwalkError) -> UnderwalkError:
+    """The error with the scenario's override names replaced by the flags they came from."""
+    text = str(exc)
+    for name, flag in (("t_max (override)", "--t-max"), ("dq1 (override)", "--dq1"), ("gain (override)", "--gain")):
+        text = text.replace(name, flag)
+    return type(exc)(text)
+
+
 def _simulate(args) -> int:
     import json
     import statistics
@@ -135,9 +143,8 @@ def _simulate(args) -> int:
     overrides = {"foot_strike": False, "scuff": "continue"} if args.no_strike else {}
     try:
         run = sc.prepare(dq1=dq1, gain=gain, t_max=t_max, stop_overrides=overrides)
-    except UnderwalkError as exc:             # name the flags, not the internal override names
-        raise type(exc)(str(exc).replace("t_max (override)", "--t-max").replace("dq1 (override)", "--dq1")
-                        .replace("gain (override)", "--gain")) from None
+    except UnderwalkError as exc:
+        raise _as_flags(exc) from None
     result = run()                      # compiles on the first call
     times = []
     for _ in range(repeat):
@@ -260,10 +267,18 @@ def _sweep(args) -> int:
                              " the foot strike")
     if args.t_max:
         sc._overrides(None, None, max(t_maxs), {})       # the step bound for the longest run, before any run
+    vmax = float(sc.data.get("stop", {}).get("max_velocity", 200.0))
+    for d in dq1s:
+        if d is not None and abs(d) > vmax:
+            raise UnderwalkError(f"--dq1 = {d:g} rad/s is above stop.max_velocity = {vmax:g} rad/s of {sc.source}:"
+                                 " the run would end at once as diverged")
     out = prepare_out_dir(args.out, "--out")
     specs = [RunSpec(args.scenario, d, g, t, position_stop=not args.no_strike, why="sweep")
              for d in dq1s for g in gains for t in t_maxs]
-    summaries = run_sweep(specs, out / "runs", resume=not args.fresh)
+    try:
+        summaries = run_sweep(specs, out / "runs", resume=not args.fresh)
+    except UnderwalkError as exc:
+        raise _as_flags(exc) from None
     rows = [dict(sm, dq1=spec.dq1, gain=spec.gain, t_max=spec.t_max, scenario=spec.scenario,
                  no_strike=not spec.position_stop, key=spec.key()) for spec, sm in summaries.items()]
     table = write_sweep_table(out, rows)

@@ -275,3 +275,54 @@ def test_bad_settings_are_named():
         Sensor(4, counts=[8192, 8192])
     with pytest.raises(ParameterError, match="estimator"):
         Sensor(4, estimator="kalman")
+
+
+# --- the scenario table and the command line
+
+def test_scenario_realloop_table_and_model_error_zero():
+    from underwalk.errors import ConfigError
+    from underwalk.hybrid.sampled import SampledPhase as SP
+
+    sc = load_scenario("compass-gait")
+    base = walker_from_scenario(sc, steps=2, realloop={"rate": 2e-3})
+    assert isinstance(base.walker.phase, SP) and base.walker.phase.period == 2e-3
+    a = base.run()
+    # plant error 0 is the nominal plant: the same walk, bit for bit
+    zero = walker_from_scenario(sc.with_changes(realloop={"rate": 2e-3, "plant_error": 0.0, "seed": 5}), steps=2).run()
+    assert np.array_equal(a.q, zero.q) and np.array_equal(a.t, zero.t)
+    # an error: the plant changes, the controller keeps the nominal model, the seed fixes the plant
+    pe = walker_from_scenario(sc, steps=2, realloop={"rate": 2e-3, "plant_error": 0.05, "seed": 5})
+    assert not np.array_equal(pe.walker.plant.p, sc.robot().p)
+    assert np.array_equal(pe.walker.controller.model.p, sc.robot().p)
+    pe2 = walker_from_scenario(sc, steps=2, realloop={"rate": 2e-3, "plant_error": 0.05, "seed": 5})
+    assert np.array_equal(pe.walker.plant.p, pe2.walker.plant.p)
+    # the sampled passive gait at 2 ms: the same steps as the continuous walk to the integrator's accuracy
+    # (zero torque is held exactly: only the restarts of the integrator at the samples differ; rtol 1e-9)
+    cont = walker_from_scenario(sc, steps=2).run()
+    assert a.status == cont.status == "completed"
+    for s, c in zip(a.steps, cont.steps):
+        assert abs(s.duration - c.duration) < 1e-7 and abs(s.step_length - c.step_length) < 1e-7
+    for bad, match in (({"rate": 1000.0}, "realloop.rate"), ({"counts": 0}, "realloop.counts"),
+                       ({"velocity": "kalman"}, "realloop.velocity"), ({"sample": 1}, "unknown key realloop.sample"),
+                       ({"plant_error": 0.9}, "realloop.plant_error"), ({"delay": 2}, "realloop.delay")):
+        with pytest.raises(ConfigError, match=match):
+            sc.with_changes(realloop=bad)
+    with pytest.raises(ConfigError, match="--rate"):
+        walker_from_scenario(sc, realloop={"rate": -1.0})
+
+
+def test_walk_cli_sampled_summary(tmp_path, capsys):
+    import json
+
+    from underwalk.cli.main import main
+
+    assert main(["walk", "compass-gait", "--steps", "2", "--rate", "2e-3", "--max-torque", "5", "--json",
+                 "--out", str(tmp_path)]) == 0
+    d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    r = d["realloop"]
+    assert r["rate"] == 2e-3 and r["actuator"]["max_torque"] == [5.0] and r["saturated_samples"] == 0
+    # one sample per started 2 ms interval of each step
+    assert r["samples"] == sum(math.ceil(s["duration"] / 2e-3 - 1e-9) for s in d["steps"])
+    assert (tmp_path / "realloop.png").stat().st_size > 0
+    assert main(["walk", "compass-gait", "--rate", "1000"]) != 0
+    assert "--rate" in capsys.readouterr().err

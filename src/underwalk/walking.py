@@ -29,8 +29,14 @@ class WalkSetup:
 
 
 def walker_from_scenario(sc, *, steps: int | None = None, slope: float | None = None, mu: float | None = None,
-                         dq1: float | None = None, gain: float | None = None) -> WalkSetup:
-    """Build the walk of scenario ``sc``; arguments override the file."""
+                         dq1: float | None = None, gain: float | None = None,
+                         realloop: dict | None = None) -> WalkSetup:
+    """Build the walk of scenario ``sc``; arguments override the file.
+
+    With a ``[realloop]`` table (or ``realloop`` overrides, keys of that table) the steps run
+    under the sampled-data loop (:func:`underwalk.hybrid.sampled.realloop_phase`): the plant
+    may be perturbed, the controller keeps the nominal model.
+    """
     from . import _validate as V
     from .control import Passive, VirtualConstraintController
     from .hybrid import Settings
@@ -73,8 +79,13 @@ def walker_from_scenario(sc, *, steps: int | None = None, slope: float | None = 
                 dq0 = project_velocities(cset, q0, dq0)
         settings = Settings(rtol=float(run["rtol"]), atol=float(run["atol"]), max_step=float(run["max_step"]),
                             max_velocity=float(stop.max_velocity), singular_tol=float(stop.singular_tol))
-        walker = Walker(model, controller, stop, settings, slope=slope, mu=mu, t_max=float(run["t_max"]),
-                        check_stance=bool(wk.get("check_stance", True)))
+        plant, phase = model, None
+        if "realloop" in d or realloop:
+            from .hybrid.sampled import realloop_phase
+
+            plant, phase = realloop_phase(d.get("realloop", {}), model, controller, stop, settings, slope, realloop)
+        walker = Walker(plant, controller, stop, settings, slope=slope, mu=mu, t_max=float(run["t_max"]),
+                        check_stance=bool(wk.get("check_stance", True)), phase=phase)
     except ConfigError:
         raise
     except UnderwalkError as exc:

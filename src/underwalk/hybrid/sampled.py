@@ -50,7 +50,8 @@ from ..errors import ParameterError
 from ..model.dynamics import _vec
 from .phase import PhaseRun, PhaseSimulator, Settings
 
-__all__ = ["SampledPhase", "SampledRun", "perturbed_plant", "MIN_PERIOD", "MAX_PERIOD"]
+__all__ = ["SampledPhase", "SampledRun", "perturbed_plant", "realloop_parts", "realloop_phase", "child_seeds", "REALLOOP_KEYS",
+           "REALLOOP_FLAGS", "MIN_PERIOD", "MAX_PERIOD"]
 
 #: the largest sample period accepted [s] (a walking step lasts 0.1-1 s)
 MAX_PERIOD = 0.1
@@ -189,6 +190,8 @@ class SampledPhase:
         self.evaluate = _Evaluator(controller, plant.n, plant.m)
         #: per run: samples, saturated samples, peak |command| and |applied| per joint, max |dq_est - dq|
         self.history: list[dict] = []
+        #: per run: (samples (K,), tau_cmd (m, K), tau_motor (m, K), dq_est (n, K), dq_true (n, K)) for the plots
+        self.traces: list[tuple] = []
 
     def describe(self) -> dict:
         """The loop's settings, JSON-ready."""
@@ -207,6 +210,7 @@ class SampledPhase:
 
     def reset_history(self) -> None:
         self.history = []
+        self.traces = []
 
     def run(self, q0, dq0, t_max: float, t0: float = 0.0) -> SampledRun:
         """Run the sampled loop from ``(q0, dq0)`` at ``t0`` to a stopping guard or ``t_max`` [s]."""
@@ -294,6 +298,7 @@ class SampledPhase:
         self.history.append({"samples": len(S_t), "saturated_samples": out.saturated_samples,
                              "peak_command": np.abs(out.tau_cmd).max(axis=1) if S_t else np.zeros(m),
                              "max_dq_error": float(err.max()) if err.size and np.all(np.isfinite(err)) else math.nan})
+        self.traces.append((out.samples, out.tau_cmd, out.tau_motor, out.dq_est, out.dq_true))
         return out
 
 
@@ -329,3 +334,134 @@ def perturbed_plant(model, tol: float, seed: int | None = None, name: str | None
             new[n - 1 - i] = a.reversed(links[n - 1 - i].name)
     params = ChainParams(tuple(new), model.params.gravity, model.params.actuated)
     return model.with_params(params, name or f"{model.name} (perturbed {tol:g}, seed {seed})")
+
+
+# --- the [realloop] table of a scenario (underwalk.sim.scenario checks it with these; underwalk.walking reads it)
+
+def _scalar_or_list(lo: float = 0.0, lo_open: bool = False, unit: str = ""):
+    from .. import _validate as V
+
+    def check(what, v):
+        if isinstance(v, list):
+            arr = V.vector(v, what, max_len=64)
+            for i, x in enumerate(arr):
+                V.number(float(x), f"{what}[{i}]", lo=lo, lo_open=lo_open, unit=unit)
+        else:
+            V.number(v, what, lo=lo, lo_open=lo_open, unit=unit)
+    return check
+
+
+def _check_rate(what, v):
+    from .. import _validate as V
+
+    V.number(v, what, lo=MIN_PERIOD, hi=MAX_PERIOD, unit="s (the sample period T_s; 1e-3 s = 1 kHz)")
+
+
+def _check_counts(what, v):
+    _scalar_or_list(lo=1.0)(what, v)
+    vals = v if isinstance(v, list) else [v]
+    if any(float(x) > 2.0 ** 60 for x in vals):
+        from ..errors import ConfigError
+
+        raise ConfigError(f"{what} = {vals!r}: at most 2^60 counts per revolution")
+
+
+def _check_int(lo, hi):
+    from .. import _validate as V
+
+    return lambda what, v: V.integer(v, what, lo=lo, hi=hi)
+
+
+def _check_estimator(what, v):
+    from .. import _validate as V
+    from ..control.sensors import ESTIMATORS
+
+    V.choice(v, what, tuple(ESTIMATORS))
+
+
+def _num(what, v, unit):
+    from .. import _validate as V
+
+    V.number(v, what, lo=0.0, lo_open=True, unit=unit)
+
+
+def _check_plant_error(what, v):
+    from .. import _validate as V
+
+    V.number(v, what, lo=0.0, hi=0.5)
+
+
+#: keys of [realloop] and their checks ``check(what, value)``; one number or one per joint where it says so
+REALLOOP_KEYS = {
+    "rate": _check_rate,                                       # sample period T_s [s]
+    "delay": _check_int(0, 1),                                 # samples of computation delay
+    "counts": _check_counts,                                   # encoder counts per revolution (per coordinate)
+    "noise_std": _scalar_or_list(unit="rad"),                  # additive Gaussian noise on q (per coordinate)
+    "velocity": _check_estimator,                              # velocity estimator (control.sensors.ESTIMATORS)
+    "cutoff": lambda w, v: _num(w, v, "Hz"),                   # lowpass / butterworth cut-off
+    "filter_order": _check_int(1, 8),                          # butterworth order
+    "max_torque": _scalar_or_list(lo=0.0, lo_open=True, unit="N m"),
+    "gear_ratio": _scalar_or_list(lo=0.0, lo_open=True),
+    "torque_constant": _scalar_or_list(lo=0.0, lo_open=True, unit="N m/A"),
+    "max_current": _scalar_or_list(lo=0.0, lo_open=True, unit="A"),
+    "rotor_inertia": _scalar_or_list(unit="kg m^2"),
+    "viscous": _scalar_or_list(unit="N m s/rad"),
+    "coulomb": _scalar_or_list(unit="N m"),
+    "coulomb_velocity": lambda w, v: _num(w, v, "rad/s"),      # of the smoothed Coulomb law
+    "plant_error": _check_plant_error,                         # relative tolerance of each link parameter
+    "seed": _check_int(0, 2 ** 63 - 1),                        # seeds the plant error and the noise
+}
+
+
+def child_seeds(seed: int | None) -> tuple[int | None, int | None]:
+    """Independent seeds ``(plant_error, noise)`` from one ``seed`` (numpy SeedSequence.spawn)."""
+    if seed is None:
+        return None, None
+    a, b = np.random.SeedSequence(int(seed)).spawn(2)
+    return int(a.generate_state(1, np.uint64)[0] >> np.uint64(1)), int(b.generate_state(1, np.uint64)[0] >> np.uint64(1))
+
+
+def realloop_parts(table: dict, model):
+    """From a checked [realloop] table: ``(plant, sensor, actuator, rate, delay)`` for ``model`` (nominal).
+
+    ``plant`` is ``perturbed_plant(model, plant_error, seed_1)`` (``model`` itself without an error),
+    the sensor's noise has seed_2 (:func:`child_seeds` of ``seed``).
+    """
+    t = dict(table)
+    s_plant, s_noise = child_seeds(t.get("seed"))
+    tol = float(t.get("plant_error", 0.0))
+    plant = perturbed_plant(model, tol, s_plant) if tol > 0 else model
+    sensor = Sensor(model.n, counts=t.get("counts"), noise_std=t.get("noise_std"), seed=s_noise,
+                    estimator=t.get("velocity", "true"), cutoff=float(t.get("cutoff", 50.0)),
+                    order=int(t.get("filter_order", 2)))
+    keys = ("max_torque", "gear_ratio", "torque_constant", "max_current", "rotor_inertia")
+    actuator = Actuator(model.m, **{k: t[k] for k in keys if k in t}, viscous=t.get("viscous", 0.0),
+                        coulomb=t.get("coulomb", 0.0), coulomb_velocity=float(t.get("coulomb_velocity", 0.01)))
+    return plant, sensor, actuator, float(t.get("rate", 1e-3)), int(t.get("delay", 0))
+
+
+#: the command-line flag of each [realloop] key that has one (underwalk walk / robustness)
+REALLOOP_FLAGS = {"rate": "--rate", "delay": "--delay", "counts": "--quantization", "noise_std": "--noise",
+                  "velocity": "--velocity", "max_torque": "--max-torque", "plant_error": "--plant-error",
+                  "seed": "--seed"}
+
+
+def realloop_phase(table: dict, model, controller, stop, settings: Settings, slope: float,
+                   overrides: dict | None = None):
+    """The plant (perturbed or nominal) and the :class:`SampledPhase` of a [realloop] table.
+
+    ``overrides`` (key -> value, from the command line) are checked with the file's
+    rules, named by their flag, and win over the table.
+    """
+    from .guards import stop_guards
+
+    for key, val in (overrides or {}).items():
+        if key not in REALLOOP_KEYS:
+            raise ParameterError(f"unknown realloop option {key!r} (allowed: {', '.join(REALLOOP_KEYS)})")
+        REALLOOP_KEYS[key](REALLOOP_FLAGS.get(key, key), val)
+    table = {**table, **(overrides or {})}
+    plant, sensor, actuator, rate, delay = realloop_parts(table, model)
+    phase = SampledPhase(plant, controller, stop_guards(plant, stop), settings, slope=slope, rate=rate,
+                         delay_samples=delay, sensor=sensor, actuator=actuator)
+    phase.table = table
+    return plant, phase

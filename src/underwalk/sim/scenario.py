@@ -19,6 +19,8 @@ A scenario file has the tables::
     [stop]         see StopRule
     [run]          t_max, rtol, atol, max_step
     [target]       end (the target end posture)
+    [realloop]     rate, delay, counts, noise_std, velocity, max_torque, ..., plant_error, seed:
+                   walk with a sampled-data controller (docs/realloop.md)
 
 Unknown keys and wrong types are rejected with the key path and the file,
 and so are values out of their physical range, settings that conflict (both
@@ -42,6 +44,7 @@ import numpy as np
 from .. import _validate as V
 from .. import limits
 from ..errors import ConfigError, UnderwalkError
+from ..hybrid.sampled import REALLOOP_KEYS
 
 __all__ = ["Scenario", "load_scenario", "scenario_names", "scenario_path", "check_scenario_data"]
 
@@ -109,6 +112,8 @@ _SCHEMA = {
     # walking (underwalk walk / gait): the ground and the number of steps
     "ground": {"slope": _num(lo=-1.5, hi=1.5, unit="rad"), "mu": _num(lo=0.0, lo_open=True)},
     "walk": {"steps": lambda w, v: V.integer(v, w, lo=1, hi=1_000_000), "check_stance": lambda w, v: V.flag(v, w)},
+    # the sampled-data loop with sensors, actuators and model error (underwalk.hybrid.sampled, docs/realloop.md)
+    "realloop": REALLOOP_KEYS,
     # the Acrobot-embedding controller (method = "embedding"), see underwalk.embedding
     "embedding": {"knee_omega": _omega, "knee_zeta": _num(lo=0.0), "w_scale": _num(lo=0.0, lo_open=True),
                   "scales": _positive_vec, "knee_degree": _knee_degree,

@@ -36,8 +36,14 @@ def client(session):
 
 
 def _run(ws, tables, seq=1):
+    """Send a run; its result, with the checks that follow it in a second message merged in."""
     ws.send_text(json.dumps({"type": "run", "seq": seq, "tables": tables}))
-    return ws.receive_json()
+    res = ws.receive_json()
+    if res["type"] == "result":
+        chk = ws.receive_json()
+        assert chk["type"] == "checks" and chk["seq"] == seq
+        res["checks"] = chk["checks"]
+    return res
 
 
 def _edited(session):
@@ -213,10 +219,12 @@ def test_a_newer_input_supersedes_the_one_waiting(session):
         ws.send_text(json.dumps({"type": "save", "seq": 6, "tables": {}}))
         assert ws.receive_json()["type"] == "saved"       # every run message has been read by now
         gate.set()
-        first, last = ws.receive_json(), ws.receive_json()
+        first, last, checks = ws.receive_json(), ws.receive_json(), ws.receive_json()
     pool.shutdown()
-    # run 1 was already handed to the worker; 2, 3, 4 were each replaced while waiting; 5 ran
-    assert (first["seq"], last["seq"]) == (1, 5)
+    # run 1 was already handed to the worker; 2, 3, 4 were each replaced while waiting; 5 ran;
+    # the checks of run 1 were skipped (5 was waiting), those of run 5 follow it
+    assert (first["type"], first["seq"], last["type"], last["seq"]) == ("result", 1, "result", 5)
+    assert (checks["type"], checks["seq"]) == ("checks", 5) and checks["checks"]["ok"]
     assert last["superseded"] == 3
     assert last["run"]["summary"]["events"][0]["dq"]["q1"] != first["run"]["summary"]["events"][0]["dq"]["q1"]
 

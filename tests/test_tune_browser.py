@@ -91,8 +91,9 @@ def canvas(page, cid: str) -> str:
 
 
 def settled(page) -> None:
-    """Wait until the last input's answer is on the page (drawn, or shown as an error)."""
-    page.wait_for_function("window.tuner.lastSentSeq >= 1 && (window.tuner.lastDrawnSeq >= window.tuner.lastSentSeq"
+    """Wait until the last input's answer is on the page (run and checks drawn, or shown as an error)."""
+    page.wait_for_function("window.tuner.lastSentSeq >= 1 && ((window.tuner.lastDrawnSeq >= window.tuner.lastSentSeq"
+                           " && window.tuner.checksSeq >= window.tuner.lastSentSeq)"
                            " || Number(document.getElementById('status').dataset.errorSeq) >= window.tuner.lastSentSeq)",
                            timeout=WAIT_MS)
 

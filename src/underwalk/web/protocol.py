@@ -20,6 +20,8 @@ From the server to the page::
 
     {"type": "hello", ...}                          on connect: the scenario, its tables, limits
     {"type": "result", "seq": 7, ...}               a simulated run (see :func:`run_payload`)
+    {"type": "checks", "seq": 7, "checks": {...}}   then the checks of that run (:func:`check_payload`),
+                                                    unless a newer input already waits
     {"type": "saved", "seq": 8, "toml": "...", "filename": "..."}
     {"type": "error", "seq": 7 or null, "message": "..."}   invalid input or a malformed message
 

@@ -58,6 +58,8 @@ class TuneSession:
         if scenario.method != "passive":
             self.expanded = P.expand_constraints(scenario.constraints(), self.names)
         self.base_tables = {k: v for k, v in scenario.data.items() if k in P.EDITABLE_TABLES}
+        #: whether runs have checks (not for a passive scenario: no constraints)
+        self.has_checks = scenario.method != "passive"
         if self.expanded is not None:
             self.base_tables["constraints"] = self.expanded
 
@@ -88,6 +90,32 @@ class TuneSession:
     def evaluate(self, tables: dict) -> dict:
         """Validate, simulate and check ``tables``; the ``result`` message (without ``seq``).
 
+        The same as :meth:`evaluate_run` with its ``checks`` filled in.
+
+        Raises
+        ------
+        ConfigError
+            Invalid input (the message names ``page``, the key and the value).
+        """
+        out, checks = self.evaluate_run(tables)
+        out["checks"] = checks()
+        return out
+
+    def evaluate_run(self, tables: dict):
+        """Validate and simulate ``tables``: the ``result`` message and a callable for its checks.
+
+        The server sends the run first and the checks of ``underwalk check`` (about
+        10 ms more on the CTU 4-link) in a second message, so the step is redrawn
+        before they are computed.
+
+        Returns
+        -------
+        result : dict
+            ``{"type": "result", "run", "constraints", "checks": None, "timing_ms"}``.
+        checks : callable
+            ``checks() -> dict or None``: :func:`underwalk.web.protocol.check_payload`
+            (None for a passive scenario).
+
         Raises
         ------
         ConfigError
@@ -117,12 +145,15 @@ class TuneSession:
             ini_q1 = float(sc.data["initial"]["q"][0])
             target = sc.data.get("target", {}).get("end")
             q1_end = float(target[0]) if target else float(cset.domain[1])
-            out["checks"] = P.check_payload(self.model, cset, sc.data)
             out["constraints"] = P.constraint_views(cset, self.names, sc.data["constraints"]
                                                     if "preset" not in sc.data["constraints"] else self.expanded,
                                                     ini_q1, max(q1_end, ini_q1 + 1e-3))
         out["timing_ms"] = {"simulate": 1e3 * (t1 - t0), "total": 1e3 * (time.perf_counter() - t0)}
-        return out
+
+        def checks():
+            return None if cset is None else P.check_payload(self.model, cset, sc.data)
+
+        return out, checks
 
     def save(self, tables: dict) -> dict:
         """The ``saved`` message: the scenario TOML of ``tables`` (without ``seq``).
@@ -165,17 +196,33 @@ class _Connection:
     async def error(self, seq, message: str) -> None:
         await self.send({"type": "error", "seq": seq, "message": " ".join(str(message).split())})
 
-    def _compute(self, msg: dict) -> str:
-        """Runs in the worker thread: the whole reply as JSON text (errors included)."""
+    def _compute(self, msg: dict):
+        """Runs in the worker thread: the reply as JSON text (errors included) and the checks to compute next."""
         seq = msg["seq"]
+        checks = None
         try:
-            out = self.session.evaluate(msg["tables"])
+            out, checks = self.session.evaluate_run(msg["tables"])
         except UnderwalkError as exc:
             out = {"type": "error", "message": " ".join(str(exc).split())}
         except Exception as exc:    # noqa: BLE001 (the server keeps running; the page shows what broke)
             out = {"type": "error", "message": f"internal error: {type(exc).__name__}: {exc}"}
         out["seq"] = seq
         out["superseded"] = self.superseded
+        return self._dumps(out, seq), checks
+
+    def _compute_checks(self, seq: int, checks) -> str:
+        t0 = time.perf_counter()
+        try:
+            out = {"type": "checks", "seq": seq, "checks": checks()}
+        except UnderwalkError as exc:
+            out = {"type": "checks", "seq": seq, "checks": {"error": str(exc), "ok": False, "problems": [str(exc)]}}
+        except Exception as exc:    # noqa: BLE001
+            out = {"type": "error", "seq": seq, "message": f"internal error in the checks: {type(exc).__name__}: {exc}"}
+        out["timing_ms"] = 1e3 * (time.perf_counter() - t0)
+        return self._dumps(out, seq)
+
+    @staticmethod
+    def _dumps(out: dict, seq) -> str:
         try:
             return json.dumps(out, allow_nan=False)
         except ValueError:
@@ -190,9 +237,15 @@ class _Connection:
             msg, self.pending = self.pending, None
             if msg is None:
                 continue
-            text = await loop.run_in_executor(self.executor, self._compute, msg)
-            if not self.closed:
-                await self.ws.send_text(text)
+            text, checks = await loop.run_in_executor(self.executor, self._compute, msg)
+            if self.closed:
+                break
+            await self.ws.send_text(text)
+            # the checks of this run, unless a newer input already waits (then they would be stale at once)
+            if checks is not None and self.session.has_checks and self.pending is None:
+                text = await loop.run_in_executor(self.executor, self._compute_checks, msg["seq"], checks)
+                if not self.closed:
+                    await self.ws.send_text(text)
 
     async def handle(self, text) -> None:
         try:
@@ -290,6 +343,7 @@ def serve(session: TuneSession, host: str = "127.0.0.1", port: int = DEFAULT_POR
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     try:
         sock.bind((host, port))
+        sock.listen(128)            # connections wait in the backlog from the moment the address is printed
     except OSError as exc:
         sock.close()
         raise ConfigError(f"--host {host} --port {port}: cannot listen there: {exc.strerror or exc}") from None

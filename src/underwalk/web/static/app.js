@@ -12,7 +12,7 @@
   const T = {                 // the state, exposed as window.tuner for tests and the benchmark
     hello: null, base: null, tables: null, history: [], seq: 0, lastSentSeq: -1, lastDrawnSeq: -1,
     lastResult: null, lastRun: null, inputTime: {}, latencies: [], pins: [], connected: false,
-    errors: 0, views: [], drag: null, lastSaved: null,
+    errors: 0, views: [], drag: null, lastSaved: null, checks: null, checksSeq: -1, records: {},
   };
   window.tuner = T;
 
@@ -32,6 +32,7 @@
       try { msg = JSON.parse(ev.data); } catch (e) { showError("the server sent a message that is not JSON"); return; }
       if (msg.type === "hello") onHello(msg);
       else if (msg.type === "result") onResult(msg);
+      else if (msg.type === "checks") onChecks(msg);
       else if (msg.type === "error") onError(msg);
       else if (msg.type === "saved") onSaved(msg);
     };
@@ -67,6 +68,8 @@
     T.lastResult = msg;
     T.lastRun = msg.run;
     if (msg.constraints) { T.views = msg.constraints.items; T.views.forEach(syncPoints); }
+    if (!msg.constraints) { T.checks = null; T.checksSeq = msg.seq; }
+    $("checks").classList.toggle("stale", T.checksSeq < msg.seq);
     drawAll();
     T.lastDrawnSeq = msg.seq;
     const st = $("status");
@@ -74,14 +77,27 @@
     if (msg.seq >= T.lastSentSeq) st.classList.remove("busy");
     const drawn = performance.now();
     if (t0 !== undefined) {
-      const rec = { seq: msg.seq, draw: drawn - t0, frame: null, server: msg.timing_ms ? msg.timing_ms.total : null };
+      const rec = { seq: msg.seq, draw: drawn - t0, frame: null, checks: null, server: msg.timing_ms ? msg.timing_ms.total : null };
       T.latencies.push(rec);
+      T.records = {}; T.records[msg.seq] = { rec, t0 };
       requestAnimationFrame(() => { rec.frame = performance.now() - t0; });
       for (const k of Object.keys(T.inputTime)) if (+k <= msg.seq) delete T.inputTime[k];
     }
     $("timing").textContent = `server ${msg.timing_ms.total.toFixed(1)} ms` +
       (t0 !== undefined ? `, input to redraw ${(drawn - t0).toFixed(1)} ms` : "") +
       (msg.superseded ? `, ${msg.superseded} inputs superseded` : "");
+  }
+
+  // the checks of underwalk check for run msg.seq (they follow its result unless a newer input was waiting)
+  function onChecks(msg) {
+    if (msg.seq < T.lastDrawnSeq) return;
+    T.checks = msg.checks;
+    T.checksSeq = msg.seq;
+    $("checks").classList.remove("stale");
+    drawChecks();
+    drawConstraints();
+    const r = T.records[msg.seq];
+    if (r) r.rec.checks = performance.now() - r.t0;
   }
 
   function onError(msg) {
@@ -253,7 +269,8 @@
 
   function setupCanvas(c) {
     const dpr = window.devicePixelRatio || 1;
-    const w = c.clientWidth || c.width, h = Number(c.getAttribute("height"));
+    if (!c._cssW) c._cssW = c.clientWidth || c.width;     // read once (and on resize): no forced layout per redraw
+    const w = c._cssW, h = Number(c.getAttribute("height"));
     if (c.width !== Math.round(w * dpr)) { c.width = Math.round(w * dpr); }
     if (c.height !== Math.round(h * dpr)) c.height = Math.round(h * dpr);
     c.style.height = h + "px";
@@ -430,7 +447,7 @@
   function viewOf(coord) { return T.views.find((v) => v.coord === coord); }
 
   function drawConstraints() {
-    const run = T.lastRun, chk = T.lastResult.checks;
+    const run = T.lastRun, chk = T.checks;
     for (const v of T.views) {
       const c = $(`cons-${v.coord}`);
       if (!c) continue;
@@ -485,7 +502,7 @@
       const r = c.getBoundingClientRect();
       const q1 = map.invX(e.clientX - r.left), val = map.invY(e.clientY - r.top);
       movePoint(v, T.drag.k, q1, val);
-      drawConstraint(c, v, T.lastRun, T.lastResult.checks);
+      drawConstraint(c, v, T.lastRun, T.checks);
       changed(t);
     });
     const end = (e) => {
@@ -540,7 +557,7 @@
   // ------------------------------------------------------------------ checks and numbers
 
   function drawChecks() {
-    const box = $("checks"), chk = T.lastResult.checks;
+    const box = $("checks"), chk = T.checks;
     box.innerHTML = "";
     const c = $("check-foot");
     if (!chk) { box.textContent = "no constraints: nothing to check"; setupCanvas(c); return; }
@@ -582,7 +599,10 @@
     $("summary-json").textContent = JSON.stringify(sm, null, 1);
   }
 
-  window.addEventListener("resize", () => drawAll());
+  window.addEventListener("resize", () => {
+    for (const c of document.querySelectorAll("canvas")) c._cssW = 0;
+    drawAll();
+  });
   wireControls();
   connect();
 })();

@@ -4,7 +4,7 @@
 # underwalk.hybrid.compiled concatenates a controller plug-in template (underwalk/control/
 # _*_template.py: REUSES_MODEL, make_work, n_outputs, control, outputs) and this file, behind
 # a header importing one generated model module (N, mass_bias_into, forward_dynamics_into,
-# foot_position, foot_velocity, joint_positions) and eval_packed, writes the result to the
+# plant_solve_into, foot_state, joint_point) and eval_packed, writes the result to the
 # code cache and imports it: the whole phase (controller, plant, Dormand-Prince 5(4) with
 # dense output, guards, event location) runs compiled, with numba's on-disk cache.
 #
@@ -116,36 +116,6 @@ M_DP5 = 5
 M_DOP853 = 8
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _plant_from(D, h, act, tau, L, f, acc):
-    """acc = D^-1 (B tau - h) by Cholesky, for a plant whose D, h are already evaluated."""
-    n = D.shape[0]
-    for i in range(n):
-        f[i] = -h[i]
-    for a in range(act.shape[0]):
-        f[act[a]] += tau[a]
-    for j in range(n):
-        s = D[j, j]
-        for c in range(j):
-            s -= L[j, c] * L[j, c]
-        L[j, j] = math.sqrt(s)
-        for i in range(j + 1, n):
-            s = D[i, j]
-            for c in range(j):
-                s -= L[i, c] * L[j, c]
-            L[i, j] = s / L[j, j]
-    for i in range(n):
-        s = f[i]
-        for c in range(i):
-            s -= L[i, c] * acc[c]
-        acc[i] = s / L[i, i]
-    for i in range(n - 1, -1, -1):
-        s = acc[i]
-        for c in range(i + 1, n):
-            s -= L[c, i] * acc[c]
-        acc[i] = s / L[i, i]
-
-
 @njit(cache=True, error_model="numpy")
 def _plant_other(x, tau, pp, acc):
     """acc = D^-1 (B tau - h) of the plant with its own parameters (not inlined: one copy of the model)."""
@@ -164,7 +134,7 @@ def rhs(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, out):
     n = N
     r = control(t, x, cd, ws, D, h, tau)
     if REUSES_MODEL and same:
-        _plant_from(D, h, act, tau, L, f, acc)
+        plant_solve_into(D, h, tau, acc)
     else:
         _plant_other(x, tau, pp, acc)
     for i in range(n):
@@ -179,17 +149,16 @@ def guard_value(gi, x, pp, c, ground, gk, gp):
     n = N
     kind = gk[gi, GK_KIND]
     if kind == K_FOOT_HEIGHT:
-        foot = foot_position(x[:n], pp)
-        return foot[0] * ground[1] + foot[1] * ground[0] - gp[gi, GP_OFFSET]
+        fx, fy, vx, vy = foot_state(x[:n], x[n:], pp)
+        return fx * ground[1] + fy * ground[0] - gp[gi, GP_OFFSET]
     if kind == K_PHASE:
         s = 0.0
         for i in range(n):
             s += c[i] * x[i]
         return s - gp[gi, GP_OFFSET]
     if kind == K_JOINT_HEIGHT:
-        pj = joint_positions(x[:n], pp)
-        j = gk[gi, GK_JOINT]
-        return pj[j, 0] * ground[1] + pj[j, 1] * ground[0] - gp[gi, GP_OFFSET]
+        jx, jy = joint_point(x[:n], pp, gk[gi, GK_JOINT])
+        return jx * ground[1] + jy * ground[0] - gp[gi, GP_OFFSET]
     s = 0.0
     for i in range(n):
         s += c[i] * x[n + i]
@@ -203,8 +172,8 @@ def guard_active(gi, x, pp, ground, gk, gp, with_velocity):
     if w == W_ALWAYS:
         return True
     n = N
-    foot = foot_position(x[:n], pp)
-    along = foot[0] * ground[0] - foot[1] * ground[1]
+    fx, fy, vx, vy = foot_state(x[:n], x[n:], pp)
+    along = fx * ground[0] - fy * ground[1]
     ahead = along >= gp[gi, GP_WINDOW]
     if w == W_BEHIND:
         return not ahead
@@ -212,8 +181,7 @@ def guard_active(gi, x, pp, ground, gk, gp, with_velocity):
         return False
     if not with_velocity:
         return True
-    vel = foot_velocity(x[:n], x[n:], pp)
-    return vel[0] * ground[1] + vel[1] * ground[0] < 0.0
+    return vx * ground[1] + vy * ground[0] < 0.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -433,9 +401,11 @@ def simulate(method, x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd
     h_min_abs = lim[2]
 
     t = t0
-    x = x0.copy()
+    x = np.empty(m)
+    for i in range(m):
+        x[i] = x0[i]
+        X[0, i] = x0[i]
     T[0] = t
-    X[0] = x
     npts = 1
     nev = 0
     status = ST_RUNNING
@@ -454,8 +424,8 @@ def simulate(method, x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd
         if at_start == 0 or gk[gi, GK_ACTION] == A_OFF or gk[gi, GK_DIR] > 0 or not g_old[gi] < 0.0:
             continue
         if at_start == 2:   # checked against the strike window, whatever the guard's own window
-            foot = foot_position(x[:n], pp)
-            if foot[0] * ground[0] - foot[1] * ground[1] >= gp[gi, GP_WINDOW]:
+            fx, fy, vx, vy = foot_state(x[:n], x[n:], pp)
+            if fx * ground[0] - fy * ground[1] >= gp[gi, GP_WINDOW]:
                 continue
         elif not guard_active(gi, x, pp, ground, gk, gp, False):
             continue
@@ -463,7 +433,8 @@ def simulate(method, x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd
             EC[nev] = gk[gi, GK_EVENT]
             EG[nev] = gi
             ET[nev] = t
-            EX[nev] = x
+            for i in range(m):
+                EX[nev, i] = x[i]
             nev += 1
         if gk[gi, GK_ACTION] == A_STOP:
             return npts, T, X, gk[gi, GK_STATUS], nev, EC, ET, EX, EG, stats
@@ -561,28 +532,32 @@ def simulate(method, x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd
                 EC[nev] = gk[gi, GK_EVENT]
                 EG[nev] = gi
                 ET[nev] = t + s * hs
-                EX[nev] = xs
+                for i in range(m):
+                    EX[nev, i] = xs[i]
                 nev += 1
         if g_stop >= 0:
             _interp(method, x, hs, K, F, s_stop, xs)
             t = t + s_stop * hs
-            x[:] = xs
+            for i in range(m):
+                x[i] = xs[i]
+                X[npts, i] = x[i]
             T[npts] = t
-            X[npts] = x
             npts += 1
             if nev < max_events:
                 EC[nev] = gk[g_stop, GK_EVENT]
                 EG[nev] = g_stop
                 ET[nev] = t
-                EX[nev] = x
+                for i in range(m):
+                    EX[nev, i] = x[i]
                 nev += 1
             status = gk[g_stop, GK_STATUS]
             break
 
         t = t + hs
-        x[:] = xn
+        for i in range(m):
+            x[i] = xn[i]
+            X[npts, i] = x[i]
         T[npts] = t
-        X[npts] = x
         npts += 1
         last = 6 if method == M_DP5 else 12     # first same as last
         for i in range(m):

@@ -18,7 +18,8 @@ __all__ = ["phase_module", "INTEGRATOR_TEMPLATE"]
 
 _HERE = Path(__file__).resolve().parent
 INTEGRATOR_TEMPLATE = _HERE / "_integrator_template.py"
-_IMPORTS = "N, mass_bias_into, forward_dynamics_into, foot_position, foot_velocity, joint_positions"
+_IMPORTS = ("N, mass_bias_into, forward_dynamics_into, plant_solve_into, foot_position, foot_velocity,"
+            " joint_positions, foot_state, joint_point")
 _SEEN: set = set()
 
 

@@ -26,6 +26,9 @@ from ..model.dynamics import _vec
 __all__ = ["Controller"]
 
 HERE = Path(__file__).resolve().parent
+#: what a plug-in template may use from the model's generated module (imported in the template's header)
+TEMPLATE_IMPORTS = ("N, mass_bias_into, forward_dynamics_into, plant_solve_into, foot_position, foot_velocity,"
+                    " joint_positions, foot_state, joint_point")
 
 
 class Controller:
@@ -59,10 +62,16 @@ class Controller:
         """Whether the plant may reuse the controller's D(q), h(q, dq) (same parameters)."""
         return self.model is not None and bool(np.array_equal(self.model.p, plant.p))
 
-    def _module(self):
-        from ..hybrid.compiled import phase_module
+    def all_templates(self) -> tuple:
+        """The template files of this controller, in order (the last provides the plug-in interface)."""
+        return tuple(self.templates or (self.template,))
 
-        return phase_module(self.model, self)
+    def _module(self):
+        """The controller alone, compiled (the simulator compiles the same source with its integrator)."""
+        from ..model.codegen import templated_module
+
+        return templated_module(self.model, self.all_templates(), "underwalk_ctl", TEMPLATE_IMPORTS,
+                                extra_sources=(HERE.parent / "constraints" / "_compiled.py",))
 
     def __call__(self, t: float, q, dq) -> np.ndarray:
         """Torques ``tau`` (m,) [N m] at time ``t`` [s] and state ``(q, dq)`` (robot coordinates)."""

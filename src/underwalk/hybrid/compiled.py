@@ -12,14 +12,14 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from ..control.base import TEMPLATE_IMPORTS
 from ..model.codegen import templated_module
 
 __all__ = ["phase_module", "INTEGRATOR_TEMPLATE"]
 
 _HERE = Path(__file__).resolve().parent
 INTEGRATOR_TEMPLATE = _HERE / "_integrator_template.py"
-_IMPORTS = ("N, mass_bias_into, forward_dynamics_into, plant_solve_into, foot_position, foot_velocity,"
-            " joint_positions, foot_state, joint_point")
+_IMPORTS = TEMPLATE_IMPORTS
 _SEEN: set = set()
 
 
@@ -27,7 +27,7 @@ def phase_module(model, controller):
     """The compiled phase module for ``model``'s structure and ``controller``'s template."""
     # a controller may bring several template files (``templates``, concatenated in order, the last
     # one providing the plug-in interface), e.g. its own compiled kernels and then the plug-in
-    templates = tuple(getattr(controller, "templates", ()) or (controller.template,))
+    templates = controller.all_templates()
     key = (model.kernel_path.stem, tuple(str(t) for t in templates))
     mod = templated_module(model, templates + (INTEGRATOR_TEMPLATE,), "underwalk_hyb", _IMPORTS,
                            extra_sources=(_HERE.parent / "constraints" / "_compiled.py",))

@@ -188,7 +188,7 @@ def main(argv=None):
             ap.error(f"--{name.replace('_', '-')} = {getattr(args, name)}: must be >= 1")
 
     from underwalk.export import export_c
-    from underwalk.sim.scenario import load_scenario
+    from underwalk.scenario import load_scenario
     from underwalk.sim.simulate import Gains
 
     cc = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")

@@ -87,7 +87,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
-    from underwalk.sim.scenario import load_scenario
+    from underwalk.scenario import load_scenario
     from underwalk.sim.simulate import Gains, Simulator, StopRule
 
     sc = load_scenario("thesis-lagrange4")

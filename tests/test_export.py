@@ -35,7 +35,7 @@ import pytest
 from underwalk.constraints import ConstraintSet, Polynomial, preset
 from underwalk.errors import ParameterError, ShapeError
 from underwalk.export import RETURN_CODES, export_c
-from underwalk.sim.scenario import load_scenario
+from underwalk.scenario import load_scenario
 from underwalk.sim.simulate import Gains, Simulator
 
 CC = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")

@@ -24,7 +24,7 @@ from hypothesis import strategies as st
 from underwalk.errors import ConfigError, ParameterError
 from underwalk.sim import Gains, StopRule
 from underwalk.sim.result import STATUSES
-from underwalk.sim.scenario import load_scenario
+from underwalk.scenario import load_scenario
 
 N = int(os.environ.get("UNDERWALK_FUZZ_EXAMPLES", "25"))
 FUZZ = settings(max_examples=N, deadline=None, derandomize=os.environ.get("UNDERWALK_FUZZ_RANDOM") is None,

@@ -26,7 +26,7 @@ from underwalk.hybrid import PhaseSimulator, Settings, stop_guards
 from underwalk.hybrid.sampled import SampledPhase, perturbed_plant
 from underwalk.model import contact
 from underwalk.sim import StopRule
-from underwalk.sim.scenario import load_scenario
+from underwalk.scenario import load_scenario
 from underwalk.walking import walker_from_scenario
 
 

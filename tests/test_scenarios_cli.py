@@ -10,7 +10,7 @@ import pytest
 from underwalk.cli.main import main
 from underwalk.errors import ConfigError
 from underwalk.sim.io import load_trajectory
-from underwalk.sim.scenario import load_scenario, scenario_names
+from underwalk.scenario import load_scenario, scenario_names
 
 THESIS = ["thesis-acrobot", "thesis-lagrange", "thesis-lagrange4", "thesis-regression"]
 
@@ -367,7 +367,7 @@ def _under_a_file(p):
     (lambda p: p / "/".join(["d" * 200] * 25), "the path is too long"),
 ])
 def test_out_checked_before_any_work(tmp_path, capsys, monkeypatch, make, match):
-    from underwalk.sim.scenario import Scenario
+    from underwalk.scenario import Scenario
 
     def no_work(*a, **k):
         raise AssertionError("the simulation ran before --out was checked")

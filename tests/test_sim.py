@@ -8,7 +8,7 @@ from scipy.integrate import solve_ivp
 
 from underwalk import constraints as C
 from underwalk import robots
-from underwalk.sim.scenario import load_scenario
+from underwalk.scenario import load_scenario
 from underwalk.sim.simulate import Gains, Simulator, StopRule, project_velocities, simulate_step
 
 Q0 = np.array([-0.1213, 3.5612, -0.1812, 0.2188])         # (4.27)

@@ -18,7 +18,7 @@ from starlette.websockets import WebSocketDisconnect  # noqa: E402
 
 from underwalk.cli.main import main  # noqa: E402
 from underwalk.errors import ConfigError  # noqa: E402
-from underwalk.sim.scenario import Scenario, load_scenario  # noqa: E402
+from underwalk.scenario import Scenario, load_scenario  # noqa: E402
 from underwalk.walking import walker_from_scenario  # noqa: E402
 from underwalk.web import protocol as P  # noqa: E402
 from underwalk.web.server import TuneSession, create_app  # noqa: E402

@@ -22,7 +22,7 @@ from underwalk.hybrid import PhaseSimulator, Settings
 from underwalk.hybrid.walk import Walker, ground_reaction_along, walk
 from underwalk.model import contact
 from underwalk.sim import Gains, StopRule
-from underwalk.sim.scenario import load_scenario
+from underwalk.scenario import load_scenario
 from underwalk.walking import walker_from_scenario
 
 CG_STOP = StopRule(strike_distance=0.05, scuff="ignore", hip_min=0.5)

@@ -1,6 +1,6 @@
 """Walking from a scenario: the composition of robot, controller, stop rule, ground and settings.
 
-:func:`walker_from_scenario` reads a :class:`~underwalk.sim.scenario.Scenario`
+:func:`walker_from_scenario` reads a :class:`~underwalk.scenario.Scenario`
 (its ``[ground]`` slope and mu, ``[walk]`` steps, ``[stop]``, ``[run]``, the
 method's controller) and returns a prepared :class:`~underwalk.hybrid.walk.Walker`
 with the start state; :func:`walk_scenario` walks it. These are the library
@@ -41,7 +41,7 @@ def walker_from_scenario(sc, *, steps: int | None = None, slope: float | None = 
     from .control import Passive, VirtualConstraintController
     from .hybrid import Settings
     from .hybrid.walk import Walker
-    from .sim.scenario import gains_from
+    from .scenario import gains_from
     from .sim.simulate import StopRule, project_velocities
 
     src = sc.source

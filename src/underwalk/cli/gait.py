@@ -10,7 +10,7 @@ __all__ = ["register"]
 def _gait(args) -> int:
     from .. import _validate as V
     from ..sim.io import atomic_write, prepare_out_dir, to_jsonable
-    from ..sim.scenario import load_scenario
+    from ..scenario import load_scenario
     from ..walking import find_gait
 
     out = prepare_out_dir(args.out) if args.out else None
@@ -57,7 +57,7 @@ def _gait(args) -> int:
 def _bifurcation(args) -> int:
     from .. import _validate as V
     from ..sim.io import atomic_write, prepare_out_dir, to_jsonable
-    from ..sim.scenario import load_scenario
+    from ..scenario import load_scenario
     from ..walking import bifurcation_scenario
     from .main import _values
 

@@ -125,7 +125,7 @@ def _simulate(args) -> int:
     from .. import _validate as V
     from .. import limits
     from ..sim.io import prepare_out_dir, save_run, to_jsonable
-    from ..sim.scenario import load_scenario
+    from ..scenario import load_scenario
 
     sc = load_scenario(args.scenario)
     dq1 = _num(args.dq1, "--dq1", unit="rad/s")
@@ -177,7 +177,7 @@ def _simulate(args) -> int:
 
 def _check(args) -> int:
     from ..constraints import check
-    from ..sim.scenario import load_scenario
+    from ..scenario import load_scenario
 
     sc = load_scenario(args.scenario)
     q1_end_arg = _num(args.q1_end, "--q1-end", unit="rad")
@@ -251,7 +251,7 @@ def _sweep(args) -> int:
     from ..report.reproduce import RunSpec, run_sweep
     from ..report.runs import write_sweep_table
     from ..sim.io import prepare_out_dir
-    from ..sim.scenario import load_scenario
+    from ..scenario import load_scenario
 
     sc = load_scenario(args.scenario)                    # fail early on a bad file
     dq1s = _values(args.dq1, "--dq1", lambda v, w: _num(v, w, unit="rad/s")) if args.dq1 else [None]

@@ -21,7 +21,7 @@ def _run(args) -> int:
 
     from .. import _validate as V
     from ..errors import ConfigError
-    from ..sim.scenario import load_scenario
+    from ..scenario import load_scenario
 
     missing = [m for m in ("starlette", "uvicorn") if importlib.util.find_spec(m) is None]
     if missing:

@@ -11,7 +11,7 @@ def _run(args) -> int:
     import numpy as np
 
     from ..sim.io import atomic_write, prepare_out_dir, to_jsonable
-    from ..sim.scenario import load_scenario
+    from ..scenario import load_scenario
     from ..walking import walker_from_scenario
 
     out = prepare_out_dir(args.out) if args.out else None

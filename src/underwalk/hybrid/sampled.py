@@ -336,7 +336,7 @@ def perturbed_plant(model, tol: float, seed: int | None = None, name: str | None
     return model.with_params(params, name or f"{model.name} (perturbed {tol:g}, seed {seed})")
 
 
-# --- the [realloop] table of a scenario (underwalk.sim.scenario checks it with these; underwalk.walking reads it)
+# --- the [realloop] table of a scenario (underwalk.scenario checks it with these; underwalk.walking reads it)
 
 def _scalar_or_list(lo: float = 0.0, lo_open: bool = False, unit: str = ""):
     from .. import _validate as V

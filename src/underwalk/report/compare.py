@@ -25,7 +25,7 @@ __all__ = ["run_comparison", "comparison_statements", "write_comparison", "add_c
 
 def run_comparison(dq1: float | None = None, gain: float = 100.0):
     """The two steps from the same initial state: ``(three_constraints, embedding)``."""
-    from ..sim.scenario import load_scenario
+    from ..scenario import load_scenario
 
     emb_sc = load_scenario("thesis-embedding")
     emb = emb_sc.prepare(dq1=dq1)()

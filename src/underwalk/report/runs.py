@@ -109,7 +109,7 @@ def scenario_fingerprint(scenario) -> str:
         The scenario cannot be read (the message names the file).
     """
     from ..robots.parts import ctu_parts_path
-    from ..sim.scenario import load_scenario
+    from ..scenario import load_scenario
 
     sc = load_scenario(scenario)
     try:

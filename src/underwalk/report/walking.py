@@ -19,7 +19,7 @@ GAINS = (100.0, 1000.0)
 
 def thesis_walks(steps: int = STEPS) -> list[dict]:
     """One row per (scenario, dq1, gain, stance checks): steps walked, the ending status and message."""
-    from ..sim.scenario import load_scenario
+    from ..scenario import load_scenario
     from ..walking import walker_from_scenario
 
     rows = []

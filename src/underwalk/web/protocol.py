@@ -12,7 +12,7 @@ From the page to the server::
 ``target``), each replacing the loaded scenario's table of that name; a table left
 out keeps the loaded one, a table given as ``null`` is removed. ``[scenario]``
 (robot, coordinates, method) cannot change from the page. The merged data go
-through :func:`underwalk.sim.scenario.check_scenario_data`, the scenario loader's
+through :func:`underwalk.scenario.check_scenario_data`, the scenario loader's
 validation, so a value the page sends is judged exactly as the same value in a
 file would be. Nothing is evaluated.
 
@@ -148,10 +148,10 @@ def merge_tables(base: dict, tables: dict, *, expanded: dict | None = None) -> d
     Raises
     ------
     ConfigError
-        From :func:`underwalk.sim.scenario.check_scenario_data`, naming ``page``,
+        From :func:`underwalk.scenario.check_scenario_data`, naming ``page``,
         the key path and the value.
     """
-    from ..sim.scenario import check_scenario_data
+    from ..scenario import check_scenario_data
 
     data = copy.deepcopy(base)
     for name, tbl in tables.items():

@@ -38,7 +38,7 @@ class TuneSession:
     Parameters
     ----------
     scenario : Scenario
-        From :func:`underwalk.sim.scenario.load_scenario`; method ``three-constraints``
+        From :func:`underwalk.scenario.load_scenario`; method ``three-constraints``
         or ``passive`` (the embedding's constraints are designed, not drawn).
 
     Raises
@@ -74,7 +74,7 @@ class TuneSession:
 
     def scenario_of(self, tables: dict):
         """The :class:`Scenario` of the page's ``tables`` (checked like a file)."""
-        from ..sim.scenario import Scenario
+        from ..scenario import Scenario
 
         data = P.merge_tables(self.scenario.data, tables, expanded=self.expanded)
         return Scenario(data, P.PAGE_SOURCE, _robot=self.model)

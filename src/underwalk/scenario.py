@@ -41,10 +41,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import _validate as V
-from .. import limits
-from ..errors import ConfigError, UnderwalkError
-from ..hybrid.sampled import REALLOOP_KEYS
+from . import _validate as V
+from . import limits
+from .errors import ConfigError, UnderwalkError
+from .hybrid.sampled import REALLOOP_KEYS
 
 __all__ = ["Scenario", "load_scenario", "scenario_names", "scenario_path", "check_scenario_data"]
 
@@ -187,7 +187,7 @@ def _check_constraints(cons, src: str) -> None:
         path = f"constraints.{key}"
         if key == "preset":
             _str(f"{src}: {path}", val)
-            from ..constraints import PRESETS
+            from .constraints import PRESETS
 
             if val.strip().lower().replace("_", "-") not in set(PRESETS) | {"embedding-refit"}:
                 raise ConfigError(f"{src}: {path} = {val!r}: unknown preset (choose one of"
@@ -345,8 +345,8 @@ class Scenario:
     def robot(self):
         """The plant (built once per scenario)."""
         if self._robot is None:
-            from .. import robots
-            from ..robots.four_link import four_link_ctu, four_link_ideal
+            from . import robots
+            from .robots.four_link import four_link_ctu, four_link_ideal
 
             sc = self.data.get("scenario", {})
             name = sc.get("robot", "four-link-ctu")
@@ -364,7 +364,7 @@ class Scenario:
 
     def constraints(self):
         """The ConstraintSet this scenario uses."""
-        from .. import constraints as C
+        from . import constraints as C
 
         if self.method == "embedding":
             raise ConfigError(f"{self.source}: the embedding method has no three-constraint set"
@@ -374,7 +374,7 @@ class Scenario:
         try:
             if str(cons.get("preset", "")).strip().lower().replace("_", "-") == "embedding-refit":
                 # (4.24)-(4.26) redone: regression on underwalk's embedding step
-                from ..embedding import refit_constraints, run_embedding
+                from .embedding import refit_constraints, run_embedding
 
                 return refit_constraints(run_embedding())
             if "preset" in cons:
@@ -438,7 +438,7 @@ class Scenario:
         """
         if self.method == "embedding":
             return self._prepare_embedding(dq1, gain, t_max, stop_overrides, label, **kwargs)
-        from .simulate import Simulator, StopRule, project_velocities
+        from .sim.simulate import Simulator, StopRule, project_velocities
 
         run = self._overrides(dq1, gain, t_max, kwargs)
         d = self.data
@@ -494,7 +494,7 @@ class Scenario:
         return go
 
     def _prepare_embedding(self, dq1, gain, t_max, stop_overrides, label, **kwargs):
-        from ..embedding import build_controller, run_embedding
+        from .embedding import build_controller, run_embedding
 
         d = self.data
         if gain is not None:
@@ -573,7 +573,7 @@ class Scenario:
 
 def gains_from(ctl: dict, k: int, gain: float | None = None):
     """The Gains of a [control] table (a ``gain`` override wins): thesis K, poles, or k1/k2."""
-    from .simulate import Gains
+    from .sim.simulate import Gains
 
     if gain is not None:
         return Gains.thesis(float(gain), k)
@@ -585,7 +585,7 @@ def gains_from(ctl: dict, k: int, gain: float | None = None):
 
 
 def _function(spec: dict):
-    from .. import constraints as C
+    from . import constraints as C
 
     kind = spec["kind"]
     if kind == "lagrange":

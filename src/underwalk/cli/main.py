@@ -22,6 +22,7 @@ __all__ = ["main", "entry", "build_parser", "COMMANDS"]
 #: Modules under ``underwalk.cli`` that register further commands (one per line, in help order).
 COMMANDS: list[str] = [
     "walk",
+    "robustness",
     "gait",
     "export",
     "tune",
@@ -266,7 +267,10 @@ def _sweep(args) -> int:
         raise UnderwalkError(f"--no-strike does not apply to {sc.source}: the embedding method always stops at"
                              " the foot strike")
     if args.t_max:
-        sc._overrides(None, None, max(t_maxs), {})       # the step bound for the longest run, before any run
+        try:
+            sc._overrides(None, None, max(t_maxs), {})   # the step bound for the longest run, before any run
+        except UnderwalkError as exc:
+            raise _as_flags(exc) from None
     vmax = float(sc.data.get("stop", {}).get("max_velocity", 200.0))
     for d in dq1s:
         if d is not None and abs(d) > vmax:

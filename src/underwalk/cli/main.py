@@ -125,8 +125,8 @@ def _simulate(args) -> int:
 
     from .. import _validate as V
     from .. import limits
-    from ..sim.io import prepare_out_dir, save_run, to_jsonable
     from ..scenario import load_scenario
+    from ..sim.io import prepare_out_dir, save_run, to_jsonable
 
     sc = load_scenario(args.scenario)
     dq1 = _num(args.dq1, "--dq1", unit="rad/s")
@@ -251,8 +251,8 @@ def _sweep(args) -> int:
     from .. import limits
     from ..report.reproduce import RunSpec, run_sweep
     from ..report.runs import write_sweep_table
-    from ..sim.io import prepare_out_dir
     from ..scenario import load_scenario
+    from ..sim.io import prepare_out_dir
 
     sc = load_scenario(args.scenario)                    # fail early on a bad file
     dq1s = _values(args.dq1, "--dq1", lambda v, w: _num(v, w, unit="rad/s")) if args.dq1 else [None]

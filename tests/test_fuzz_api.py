@@ -22,9 +22,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from underwalk.errors import ConfigError, ParameterError
+from underwalk.scenario import load_scenario
 from underwalk.sim import Gains, StopRule
 from underwalk.sim.result import STATUSES
-from underwalk.scenario import load_scenario
 
 N = int(os.environ.get("UNDERWALK_FUZZ_EXAMPLES", "25"))
 FUZZ = settings(max_examples=N, deadline=None, derandomize=os.environ.get("UNDERWALK_FUZZ_RANDOM") is None,

@@ -29,8 +29,8 @@ from hypothesis import strategies as st
 
 from underwalk.errors import ConfigError
 from underwalk.robots.parts import ctu_parts_path, load_parts
-from underwalk.sim.result import STATUSES
 from underwalk.scenario import _SCHEMA, load_scenario
+from underwalk.sim.result import STATUSES
 
 N = int(os.environ.get("UNDERWALK_FUZZ_EXAMPLES", "25"))
 #: generous: a call simulates at most 0.3 s of motion (milliseconds of work), but the first call of a

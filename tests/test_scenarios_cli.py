@@ -9,8 +9,8 @@ import pytest
 
 from underwalk.cli.main import main
 from underwalk.errors import ConfigError
-from underwalk.sim.io import load_trajectory
 from underwalk.scenario import load_scenario, scenario_names
+from underwalk.sim.io import load_trajectory
 
 THESIS = ["thesis-acrobot", "thesis-lagrange", "thesis-lagrange4", "thesis-regression"]
 

@@ -22,8 +22,8 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from ..sim.io import to_jsonable
 from ..scenario import load_scenario
+from ..sim.io import to_jsonable
 from ._figures import save_figure as _save
 from .document import Document
 from .runs import content_hash, read_stored_run, scenario_fingerprint, source_hash

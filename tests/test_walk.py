@@ -226,3 +226,56 @@ def test_thesis_walks_section_is_consistent():
         assert 0 <= r["steps"] <= 4 and r["message"]
         by.setdefault((r["scenario"], r["dq1"], r["gain"]), {})[r["stance_checks"]] = r["steps"]
     assert all(v[True] <= v[False] for v in by.values())
+
+
+PD_TEMPLATE = '''
+import numpy as np
+from numba import njit
+
+REUSES_MODEL = False
+
+
+@njit(cache=True)
+def make_work(cd):
+    return (np.empty(1),)
+
+
+@njit(cache=True)
+def n_outputs(cd):
+    return 0
+
+
+@njit(cache=True)
+def control(t, x, cd, ws, D, h, tau):
+    idx, ref, kp, kd = cd
+    for a in range(idx.shape[0]):
+        tau[a] = kp[0] * (ref[a] - x[idx[a]]) - kd[0] * x[N + idx[a]]
+    return 1.0
+
+
+@njit(cache=True)
+def outputs(t, x, cd, ws, y, dy):
+    return np.nan
+'''
+
+
+def test_user_template_controller_matches_python(ctu, tmp_path):
+    # a user's compiled PD controller (a template file) and the same law in Python drive the same trajectory:
+    # the same arithmetic, so the states agree to round-off propagated over 0.3 s (1e-9)
+    from underwalk.control import TemplateController
+
+    path = tmp_path / "my_pd.py"
+    path.write_text(PD_TEMPLATE)
+    idx = np.array(ctu.actuated_indices, dtype=np.int64)
+    ref = np.array([3.0, -0.1, 0.1])
+    kp, kd = 50.0, 5.0
+    ctrl = TemplateController(ctu, path, (idx, ref, np.array([kp]), np.array([kd])))
+    py = PythonController(ctu, lambda t, q, dq: kp * (ref - q[idx]) - kd * dq[idx])
+    q0 = np.array([0.05, 3.1, -0.05, 0.1])
+    dq0 = np.zeros(4)
+    assert np.allclose(ctrl(0.0, q0, dq0), py(0.0, q0, dq0), rtol=0, atol=1e-12)
+    runs = [PhaseSimulator(ctu, c, [], Settings(rtol=1e-10, atol=1e-10)).run(q0, dq0, 0.3) for c in (ctrl, py)]
+    assert runs[0].status == runs[1].status == "time_limit"
+    assert np.max(np.abs(runs[0].x[:, -1] - runs[1].x[:, -1])) < 1e-9
+    with pytest.raises(uw.ParameterError, match="no such file"):
+        TemplateController(ctu, tmp_path / "missing.py", ())

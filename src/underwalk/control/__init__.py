@@ -5,6 +5,7 @@
                                    phase variable ``theta = c . q``
 ``Passive``                        zero torque (passive walking)
 ``PythonController``               any Python callable ``fn(t, q, dq) -> tau`` (slow path)
+``TemplateController``             your own compiled controller: a template file and its data
 =================================  ===========================================================
 
 Every controller is callable as ``controller(t, q, dq) -> tau``.
@@ -14,5 +15,7 @@ from .base import Controller
 from .constraint import VirtualConstraintController, phase_vector
 from .passive import Passive
 from .python import PythonController
+from .template import TemplateController
 
-__all__ = ["Controller", "VirtualConstraintController", "Passive", "PythonController", "phase_vector"]
+__all__ = ["Controller", "VirtualConstraintController", "Passive", "PythonController", "TemplateController",
+           "phase_vector"]

@@ -21,8 +21,8 @@ from underwalk.control import Passive, PythonController, VirtualConstraintContro
 from underwalk.hybrid import PhaseSimulator, Settings
 from underwalk.hybrid.walk import Walker, ground_reaction_along, walk
 from underwalk.model import contact
-from underwalk.sim import Gains, StopRule
 from underwalk.scenario import load_scenario
+from underwalk.sim import Gains, StopRule
 from underwalk.walking import walker_from_scenario
 
 CG_STOP = StopRule(strike_distance=0.05, scuff="ignore", hip_min=0.5)

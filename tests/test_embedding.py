@@ -313,6 +313,15 @@ def test_controller_is_a_hybrid_plugin_with_det_beta_as_its_health(ctl):
         np.testing.assert_allclose(dy, [a.xi[5], a.xi[7]], atol=1e-12)
         # the same compiled function as the result's per-sample terms: bit for bit
         np.testing.assert_array_equal(tau, ctl.terms_compiled(t, np.r_[q, dq]).tau)
+    # and the torques and det beta the simulator applied along a phase, bit for bit
+    from underwalk.hybrid import PhaseSimulator, Settings
+
+    run = PhaseSimulator(ctl.model, ctl, [], Settings(max_step=1e-3, singular_tol=0.02)).run(
+        ctl.reference.q_start, ctl.reference.dq_start + np.array([0.02, 0, 0, 0]), 0.05)
+    assert run.status == "time_limit"
+    ev = [ctl.evaluate(t, x[:4], x[4:]) for t, x in zip(run.t, run.x.T)]
+    np.testing.assert_array_equal(np.array([e[0] for e in ev]).T, run.tau)
+    np.testing.assert_array_equal([e[4] for e in ev], run.decoupling)
 
 
 def test_the_step_runs_in_the_hybrid_walk(ctl, nominal):

@@ -14,7 +14,8 @@ A stored run is reused only if its key matches; the key is
   polynomial pieces, :meth:`ConstraintSet.packed`), so a changed preset or
   constraint table is a new key;
 * :func:`source_hash`: the package's simulation path, every source and data
-  file of underwalk except the command line, the reports and the plots;
+  file of underwalk except the command line, the reports, the plots, the web
+  tuner and the C export;
 * the package version.
 
 Editing any of these makes resumed sweeps recompute the affected runs.
@@ -36,7 +37,7 @@ __all__ = ["content_hash", "source_hash", "scenario_fingerprint", "read_stored_r
            "SWEEP_COLUMNS"]
 
 #: underwalk sub-packages that do not change a run's numbers (left out of :func:`source_hash`)
-_PRESENTATION = ("cli", "report", "viz")
+_PRESENTATION = ("cli", "report", "viz", "web", "export")
 
 #: columns of ``sweep.csv``
 SWEEP_COLUMNS = ["dq1", "gain", "t_max", "status", "t_end", "step_length", "min_clearance", "misalignment_max",
@@ -83,7 +84,7 @@ def content_hash(*parts) -> str:
 @functools.lru_cache(maxsize=1)
 def source_hash() -> str:
     """:func:`content_hash` of underwalk's simulation path: every ``.py`` and ``.toml`` file of the package
-    except those of ``cli``, ``report`` and ``viz`` (relative path and bytes, in sorted order)."""
+    except those of ``cli``, ``report``, ``viz``, ``web`` and ``export`` (relative path and bytes, sorted)."""
     root = Path(__file__).resolve().parent.parent
     items = []
     for p in sorted(root.rglob("*")):

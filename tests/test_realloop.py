@@ -25,8 +25,8 @@ from underwalk.errors import ParameterError
 from underwalk.hybrid import PhaseSimulator, Settings, stop_guards
 from underwalk.hybrid.sampled import SampledPhase, perturbed_plant
 from underwalk.model import contact
-from underwalk.sim import StopRule
 from underwalk.scenario import load_scenario
+from underwalk.sim import StopRule
 from underwalk.walking import walker_from_scenario
 
 
@@ -229,9 +229,8 @@ def test_guard_crossings_at_sample_boundaries_are_neither_lost_nor_doubled():
     q0, dq0 = contact.relabel(cg, first.x[:n, -1], imp.dq)
     cont = PhaseSimulator(cg, Passive(cg), guards, s, slope=slope).run(q0, dq0, 2.0)
     names = [e[0] for e in cont.events]
-    # (the post-impact foot starts a hair below the ground: a scuff at t = 0 by the start check, then the
-    # foot rises, crosses the ground at mid-stance, and strikes)
-    assert names.count("scuff") >= 2 and names[-1] == "foot_strike" and "scuff_end" in names, names
+    # (the foot rises, crosses the ground at mid-stance, comes back up, and strikes)
+    assert "scuff" in names and names[-1] == "foot_strike" and "scuff_end" in names, names
     for t_edge in [e[1] for e in cont.events if e[1] > 1e-3]:     # every later crossing and the stopping one
         for k in (37, 100):
             for fudge in (1 - 1e-13, 1.0, 1 + 1e-13):
@@ -242,8 +241,15 @@ def test_guard_crossings_at_sample_boundaries_are_neither_lost_nor_doubled():
                 for e, ec in zip(r.events, cont.events):
                     assert abs(e[1] - ec[1]) < 1e-8
                 assert r.status == "foot_strike"
-    # the start check (the scuff at t = 0) belongs to the first interval only: kept there, not repeated later
-    assert r.events[0][0] == "scuff" and r.events[0][1] == cont.events[0][1] == 0.0
+    # a start behind the strike window with the foot below the ground: the start check records a scuff at t = 0;
+    # it belongs to the first interval only (kept there, not repeated at every later sample while below)
+    q_bad = np.array([-0.1, math.pi + 0.15])
+    assert cg.foot_position(q_bad)[0] < 0 and cg.foot_position(q_bad)[1] < 0
+    c0 = PhaseSimulator(cg, Passive(cg), guards, s, slope=slope).run(q_bad, dq0, 2.0)
+    assert c0.events[0][:2] == ("scuff", 0.0)
+    r0 = SampledPhase(cg, Passive(cg), guards, s, slope=slope, rate=1e-3).run(q_bad, dq0, 2.0)
+    assert [e[0] for e in r0.events] == [e[0] for e in c0.events] and r0.events[0][1] == 0.0
+    assert r0.status == c0.status
 
 
 def test_perturbed_plant():
@@ -326,3 +332,71 @@ def test_walk_cli_sampled_summary(tmp_path, capsys):
     assert (tmp_path / "realloop.png").stat().st_size > 0
     assert main(["walk", "compass-gait", "--rate", "1000"]) != 0
     assert "--rate" in capsys.readouterr().err
+
+
+# --- the Monte Carlo study
+
+def test_robustness_is_reproducible_and_resumes_without_loss_or_duplicates(tmp_path):
+    import json
+
+    from underwalk.errors import ConfigError
+    from underwalk.studies.robustness import robustness
+
+    sc = load_scenario("compass-gait")
+    kw = dict(samples=5, steps=2, seed=3, realloop={"rate": 5e-3, "plant_error": 0.2}, figures=False)
+    full = robustness(sc, out=tmp_path / "a", **kw)
+    assert full.computed == 5 and full.reused == 0 and len(full.records) == 5
+    assert [r["index"] for r in full.records] == list(range(5))
+    assert len({tuple(r["plant"]) for r in full.records}) == 5          # five different plants
+
+    # interrupted after two samples: their files are complete, nothing else is written
+    class Stop(Exception):
+        pass
+
+    def stop_after_two(done, total, rec, reused):
+        if done == 2:
+            raise Stop
+
+    with pytest.raises(Stop):
+        robustness(sc, out=tmp_path / "b", progress=stop_after_two, **kw)
+    files = sorted(p.name for p in (tmp_path / "b" / "samples").iterdir())
+    assert files == ["sample-00000.json", "sample-00001.json"]
+    # a damaged sample file is recomputed, not trusted
+    (tmp_path / "b" / "samples" / "sample-00001.json").write_text('{"index": 1, "key"')
+    resumed = robustness(sc, out=tmp_path / "b", **kw)
+    assert resumed.reused == 1 and resumed.computed == 4
+    assert resumed.records == full.records                   # the same samples, each once, bit for bit
+    assert sorted(p.name for p in (tmp_path / "b" / "samples").iterdir()) == [f"sample-{i:05d}.json" for i in range(5)]
+    assert not list((tmp_path / "b").rglob("*.tmp"))
+    again = robustness(sc, out=tmp_path / "b", **kw)
+    assert again.computed == 0 and again.reused == 5 and again.summary["fraction_walked"] == full.summary["fraction_walked"]
+    # another seed: other plants; the same folder refuses another study
+    other = robustness(sc, out=tmp_path / "c", **{**kw, "seed": 4})
+    assert [r["plant"] for r in other.records] != [r["plant"] for r in full.records]
+    with pytest.raises(ConfigError, match="another study"):
+        robustness(sc, out=tmp_path / "a", **{**kw, "seed": 4})
+    # each worst case is a scenario file that reproduces its sample
+    assert full.summary["worst"]
+    for w in full.summary["worst"]:
+        rec = full.records[w["index"]]
+        res = walker_from_scenario(load_scenario(w["file"])).run()
+        assert res.status == rec["status"] and res.steps_completed == rec["steps_completed"]
+        assert float(res.t[-1]) == rec["t_end"]
+    s = json.loads((tmp_path / "a" / "summary.json").read_text())
+    assert s["samples"] == 5 and 0.0 <= s["fraction_walked"] <= 1.0
+
+
+def test_robustness_cli(tmp_path, capsys):
+    from underwalk.cli.main import main
+
+    args = ["robustness", "compass-gait", "--samples", "2", "--steps", "1", "--out", str(tmp_path), "--rate", "5e-3",
+            "--quiet", "--json"]
+    assert main(args) == 0
+    import json
+
+    d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert d["samples"] == 2 and d["computed"] == 2 and (tmp_path / "robustness.png").exists()
+    assert main(args) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["reused"] == 2
+    assert main(["robustness", "compass-gait", "--samples", "0", "--steps", "1", "--out", str(tmp_path)]) != 0
+    assert "--samples" in capsys.readouterr().err

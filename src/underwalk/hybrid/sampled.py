@@ -129,10 +129,19 @@ class _Evaluator:
         npts = T.size
         if not self.fast:
             return np.empty((0, npts)), np.empty((0, npts)), np.full(npts, math.nan)
-        model = self.controller.model
-        Xs = np.ascontiguousarray(X.T)
-        _, E, dE, den, _ = self.mod.along(T, Xs, npts, model.p, True, np.array(model.actuated_indices, np.int64),
-                                          self.cd)
+        mod, cd, ws = self.mod, self.cd, self.ws
+        k = int(mod.n_outputs(cd))
+        E = np.empty((k, npts))
+        dE = np.empty((k, npts))
+        den = np.empty(npts)
+        y = np.empty(k)
+        dy = np.empty(k)
+        for j in range(npts):
+            x = np.ascontiguousarray(X[:, j])
+            mod.control(float(T[j]), x, cd, ws, self.D, self.h, self.tau)
+            den[j] = mod.outputs(float(T[j]), x, cd, ws, y, dy)
+            E[:, j] = y
+            dE[:, j] = dy
         return E, dE, den
 
 
@@ -206,7 +215,8 @@ class SampledPhase:
         return {**self.describe(), "runs": len(h), "samples": int(sum(r["samples"] for r in h)),
                 "saturated_samples": int(sum(r["saturated_samples"] for r in h)),
                 "saturated_per_run": [r["saturated_samples"] for r in h], "peak_command": peak_c,
-                "max_velocity_estimate_error": max((r["max_dq_error"] for r in h), default=0.0)}
+                "max_velocity_estimate_error": max((r["max_dq_error"] for r in h), default=0.0),
+                "max_output_error": _nanmax([r["max_output_error"] for r in h])}
 
     def reset_history(self) -> None:
         self.history = []
@@ -297,9 +307,15 @@ class SampledPhase:
         err = np.abs(out.dq_est - out.dq_true)
         self.history.append({"samples": len(S_t), "saturated_samples": out.saturated_samples,
                              "peak_command": np.abs(out.tau_cmd).max(axis=1) if S_t else np.zeros(m),
-                             "max_dq_error": float(err.max()) if err.size and np.all(np.isfinite(err)) else math.nan})
+                             "max_dq_error": float(err.max()) if err.size and np.all(np.isfinite(err)) else math.nan,
+                             "max_output_error": float(np.abs(E).max()) if E.size else math.nan})
         self.traces.append((out.samples, out.tau_cmd, out.tau_motor, out.dq_est, out.dq_true))
         return out
+
+
+def _nanmax(vals) -> float:
+    vals = [v for v in vals if math.isfinite(v)]
+    return max(vals) if vals else math.nan
 
 
 def perturbed_plant(model, tol: float, seed: int | None = None, name: str | None = None):

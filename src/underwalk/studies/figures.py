@@ -62,8 +62,9 @@ def plot_realloop(phase, names=None, pyplot: bool = False):
         ax.set_visible(False)
     axes[0, 0].legend(fontsize=7, loc="best")
     axes[0, 1].legend(fontsize=7, loc="best")
-    for ax in axes[-1]:
+    for ax in (axes[len(act) - 1, 0], axes[-1, 1]):
         ax.set_xlabel(TIME_LABEL)
+        ax.tick_params(labelbottom=True)
     rep = phase.report()
     fig.suptitle(f"sampled loop: T_s = {phase.period:g} s, delay {phase.delay}, velocity {phase.sensor.estimator},"
                  f" {rep['saturated_samples']} of {rep['samples']} samples saturated", fontsize=9)

@@ -250,3 +250,25 @@ def test_cli_rejects_bad_port_and_the_embedding(capsys):
     assert "--port = 70000" in capsys.readouterr().err
     assert main(["tune", "thesis-embedding", "--port", "0"]) == 2
     assert "method = 'embedding'" in capsys.readouterr().err
+
+
+def test_realloop_fields_walk_and_the_saved_file_walks_the_same(session, tmp_path, capsys):
+    with pytest.raises(ConfigError) as err:
+        session.evaluate({"realloop": {"rate": 5.0}})        # a 5 s sample period: above the bound
+    assert str(err.value).startswith("page: realloop.rate")
+    tb = copy.deepcopy(session.base_tables)
+    tb["realloop"] = {"rate": 1e-3, "max_torque": 12.0}
+    tb["walk"] = {"check_stance": False}
+    res = session.evaluate(tb)
+    assert res["run"]["kind"] == "walk" and res["run"]["steps"] == 1     # [realloop] runs on the walker
+    saved = session.save(tb)
+    assert "underwalk walk" in saved["toml"].splitlines()[1]
+    path = tmp_path / saved["filename"]
+    path.write_text(saved["toml"])
+    assert load_scenario(path).data["walk"]["steps"] == 1                 # said in the file: the walker's default is 10
+    assert main(["walk", str(path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    shown = res["run"]["summary"]
+    assert out["status"] == shown["status"] and out["steps_completed"] == shown["steps_completed"]
+    assert [s["duration"] for s in out["steps"]] == [s["duration"] for s in shown["steps"]]
+    assert [s["peak_torque"] for s in out["steps"]] == [s["peak_torque"] for s in shown["steps"]]

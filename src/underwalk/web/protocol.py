@@ -9,7 +9,7 @@ From the page to the server::
 
 ``tables`` holds the editable tables of a scenario file (:data:`EDITABLE_TABLES`:
 ``constraints``, ``initial``, ``control``, ``stop``, ``run``, ``walk``, ``ground``,
-``target``), each replacing the loaded scenario's table of that name; a table left
+``target``, ``realloop``), each replacing the loaded scenario's table of that name; a table left
 out keeps the loaded one, a table given as ``null`` is removed. ``[scenario]``
 (robot, coordinates, method) cannot change from the page. The merged data go
 through :func:`underwalk.scenario.check_scenario_data`, the scenario loader's
@@ -46,7 +46,7 @@ __all__ = ["MAX_MESSAGE_BYTES", "EDITABLE_TABLES", "PAGE_SOURCE", "parse_message
 #: constraint at most, see underwalk.limits), so 256 KiB leaves room without letting a page send megabytes
 MAX_MESSAGE_BYTES = 256 * 1024
 #: tables of a scenario file that the page may replace
-EDITABLE_TABLES = ("constraints", "initial", "control", "stop", "run", "walk", "ground", "target")
+EDITABLE_TABLES = ("constraints", "initial", "control", "stop", "run", "walk", "ground", "target", "realloop")
 #: the name validation messages give for values that came from the page
 PAGE_SOURCE = "page"
 #: message types the page may send

@@ -77,7 +77,12 @@ class TuneSession:
         from ..scenario import Scenario
 
         data = P.merge_tables(self.scenario.data, tables, expanded=self.expanded)
-        return Scenario(data, P.PAGE_SOURCE, _robot=self.model)
+        sc = Scenario(data, P.PAGE_SOURCE, _robot=self.model)
+        if self.walks(sc) and "steps" not in data.get("walk", {}):
+            # the walker's own default is 10 steps: say the page's number in the file, so that
+            # `underwalk walk` on a saved file walks as many steps as the page did
+            data.setdefault("walk", {})["steps"] = self.steps_of(sc)
+        return sc
 
     @staticmethod
     def steps_of(sc) -> int:
@@ -86,6 +91,12 @@ class TuneSession:
         if sc.method == "passive":
             return int(walk.get("steps", 10))
         return int(walk.get("steps", 1))
+
+    @classmethod
+    def walks(cls, sc) -> bool:
+        """Whether the run takes the path of ``underwalk walk``: more than one step, a passive
+        scenario, or a ``[realloop]`` table (the sampled loop, torque limits: only the walker has them)."""
+        return sc.method == "passive" or bool(sc.data.get("realloop")) or cls.steps_of(sc) > 1
 
     def evaluate(self, tables: dict) -> dict:
         """Validate, simulate and check ``tables``; the ``result`` message (without ``seq``).
@@ -128,7 +139,7 @@ class TuneSession:
         steps = self.steps_of(sc)
         cset = None if sc.method == "passive" else sc.constraints()
         try:
-            if steps == 1 and sc.method != "passive":
+            if not self.walks(sc):
                 run = P.run_payload(sc.prepare()())          # the path of `underwalk simulate`
                 run["reproduce"] = "underwalk simulate FILE --json"
             else:
@@ -165,7 +176,7 @@ class TuneSession:
         """
         sc = self.scenario_of(tables)
         head = (f"# saved by underwalk tune from {self.scenario.source}\n"
-                f"# reproduce: underwalk {'walk' if self.steps_of(sc) > 1 or sc.method == 'passive' else 'simulate'}"
+                f"# reproduce: underwalk {'walk' if self.walks(sc) else 'simulate'}"
                 " THIS_FILE --json\n")
         return {"type": "saved", "toml": head + sc.to_toml(), "filename": f"{self.scenario.name}-tuned.toml"}
 

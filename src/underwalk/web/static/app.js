@@ -165,6 +165,16 @@
     const walk = tb.walk || {};
     $("steps").value = "steps" in walk ? walk.steps : (passive ? 10 : 1);
     $("check-stance").checked = "check_stance" in walk ? walk.check_stance : true;
+    const rl = tb.realloop || {};
+    $("rl-rate").value = "rate" in rl ? rl.rate : "";
+    $("rl-max-torque").value = "max_torque" in rl ? rl.max_torque : "";
+  }
+
+  // one key of [realloop]; an empty field removes it, an empty table is removed (continuous, unlimited)
+  function realloopKey(key, v) {
+    const rl = table("realloop");
+    if (v === "") delete rl[key]; else rl[key] = v;
+    if (!Object.keys(rl).length) delete T.tables.realloop;
   }
 
   function changed(fromInput) { send("run", fromInput); }
@@ -220,6 +230,8 @@
       // one step without a [walk] table in the file: keep the file free of one (underwalk simulate ignores it)
       if (v === 1 && !(T.base.walk) && Object.keys(walk).length === 1) delete T.tables.walk;
     });
+    onField("rl-rate", (v) => realloopKey("rate", v));
+    onField("rl-max-torque", (v) => realloopKey("max_torque", v));
     $("check-stance").addEventListener("change", () => {
       const t = performance.now();
       pushHistory();

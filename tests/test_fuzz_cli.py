@@ -208,3 +208,36 @@ def test_fuzz_other_commands(capsys, words):
         argv = argv[:1]
     rc, out, err, dt = run(argv, capsys)
     check_outcome(argv, rc, out, err, dt, allowed=(0, 1, 2))
+
+
+WALK_FLAGS = {
+    "walk": ["--slope", "--mu", "--dq1", "--gain", "--rate", "--delay", "--quantization", "--noise", "--velocity",
+             "--max-torque", "--plant-error", "--seed"],
+    "gait": ["--slope", "--dq1", "--gain", "--tol", "--basin", "--basin-span", "--basin-steps"],
+    "export": ["--gain", "--phase", "--max-torque", "--margin", "--singular-tol"],
+}
+WALK_VALUES = ["-1", "0", "1e308", "nan", "inf", "abc", "1e-300", "0.5", "2", "100", "-0.3", "1000000000000", "3"]
+
+
+@st.composite
+def walking_argv(draw):
+    cmd = draw(st.sampled_from(sorted(WALK_FLAGS)))
+    argv = [cmd, draw(st.sampled_from(["thesis-lagrange4", "compass-gait"]))]
+    if cmd == "walk":
+        argv += ["--steps", draw(st.sampled_from(["1", "2", "-1", "1e9", "x"]))]
+    if cmd == "gait":
+        argv += ["--max-iter", "3"]                   # (a bounded Newton budget per example)
+    for flag in draw(st.lists(st.sampled_from(WALK_FLAGS[cmd]), max_size=3, unique=True)):
+        argv += [flag, draw(st.one_of(st.sampled_from(WALK_VALUES), numbers(-1.0, 2.0)))]
+    return argv
+
+
+@settings(FUZZ, max_examples=max(3, N // 3))
+@given(walking_argv())
+def test_fuzz_walking_commands(capsys, argv):
+    # walk / gait / export: fewer examples (a walk of two steps takes up to a second)
+    with tempfile.TemporaryDirectory() as tmp:
+        if argv[0] == "export":
+            argv = [*argv, "--out", str(Path(tmp) / "c")]
+        rc, out, err, dt = run(argv, capsys)
+        check_outcome(argv, rc, out, err, dt, allowed=(0, 1, 2))

@@ -359,7 +359,7 @@ def walk_payload(result, cset=None) -> dict:
     for s in result.steps:
         out["events"].append({"name": f"step {s.index}: {s.status}", "t": float(s.t_start + s.duration)})
     out.update(_series(model, result.t, result.q, result.dq, result.tau, height, error, error_names))
-    fr = _frames(result.t, max(FILM_FRAMES, 3 * len(result.steps) + 1))
+    fr = _frames(result.t, max(FILM_FRAMES, 2 * len(result.steps) + 1))
     out["frames"] = [{"t": float(result.t[j]),
                       "P": round_rows(model.joint_positions(result.q[:, j]) + result.stance_foot[:, j])} for j in fr]
     return out

@@ -377,7 +377,12 @@
     T.pins.forEach((p, j) => {
       rowsOf(p.run).forEach((row) => series.push({ x: p.run.t, y: row, color: PIN_STYLE[j].color, dash: PIN_STYLE[j].dash, width: 1.2 }));
     });
-    if (!series.length) series.push({ x: [0, 1], y: [null, null], color: "#000" });
+    if (!series.length) {                       // e.g. the constraint error of a passive walker
+      const { ctx, w, h } = setupCanvas($(id));
+      ctx.fillStyle = "#888"; ctx.font = "12px sans-serif"; ctx.textAlign = "center";
+      ctx.fillText("nothing to show for this scenario", w / 2, h / 2);
+      return;
+    }
     const vlines = (run.events || []).map((e) => ({ x: e.t, color: e.name.indexOf("scuff") >= 0 ? "#d62728" : "#bbb", dash: [3, 3] }));
     const hl = key === "height" ? [{ y: 0, color: "#6b4f2a" }] : (key === "error" ? [{ y: 0, color: "#aaa" }] : []);
     const xr = extent(series.map((s) => s.x), 0);

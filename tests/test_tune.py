@@ -272,3 +272,45 @@ def test_realloop_fields_walk_and_the_saved_file_walks_the_same(session, tmp_pat
     assert out["status"] == shown["status"] and out["steps_completed"] == shown["steps_completed"]
     assert [s["duration"] for s in out["steps"]] == [s["duration"] for s in shown["steps"]]
     assert [s["peak_torque"] for s in out["steps"]] == [s["peak_torque"] for s in shown["steps"]]
+
+
+def test_real_server_bounds_frames_and_stays_up():
+    """`underwalk tune` as a process: a frame over the transport bound closes that connection only."""
+    import selectors
+    import subprocess
+    import sys
+    import time
+
+    ws_client = pytest.importorskip("websockets.sync.client", reason="the websockets package (tune extra)")
+    from underwalk.web.server import TRANSPORT_MAX_BYTES
+
+    proc = subprocess.Popen([sys.executable, "-m", "underwalk", "tune", "thesis-lagrange4", "--port", "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        sel = selectors.DefaultSelector()
+        sel.register(proc.stdout, selectors.EVENT_READ)
+        url, deadline = None, time.monotonic() + 600        # a cold code cache compiles the model first
+        while url is None and time.monotonic() < deadline and proc.poll() is None:
+            if sel.select(timeout=1.0):
+                line = proc.stdout.readline()
+                if " at http://" in line:
+                    url = line.split(" at ", 1)[1].split()[0]
+        assert url is not None, "underwalk tune did not print its address"
+        ws_url = url.replace("http://", "ws://") + "ws"
+        with ws_client.connect(ws_url, max_size=None) as ws:
+            assert json.loads(ws.recv(timeout=30))["type"] == "hello"
+            ws.send("y" * (P.MAX_MESSAGE_BYTES + 10))            # over the protocol's bound: an error message
+            assert json.loads(ws.recv(timeout=30))["type"] == "error"
+            ws.send("z" * (TRANSPORT_MAX_BYTES + 10))            # over the transport's bound: closed (1009)
+            from websockets.exceptions import ConnectionClosed
+
+            with pytest.raises(ConnectionClosed) as closed:
+                ws.recv(timeout=30)
+            assert closed.value.rcvd is not None and closed.value.rcvd.code == 1009     # "message too big"
+        with ws_client.connect(ws_url) as ws:                     # the server is still up
+            assert json.loads(ws.recv(timeout=30))["type"] == "hello"
+            ws.send(json.dumps({"type": "run", "seq": 1, "tables": {}}))
+            assert json.loads(ws.recv(timeout=60))["run"]["status"] == "foot_strike"
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)

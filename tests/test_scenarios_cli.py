@@ -450,3 +450,14 @@ def test_concurrent_sweeps_into_one_folder_keep_every_row(tmp_path):
     rows = (out / "sweep.csv").read_text().splitlines()
     assert len(rows) == 7                                             # header + 3 + 3: nobody's rows lost
     assert sorted(r.split(",")[0] for r in rows[1:]) == ["0.5", "0.6", "1.0", "1.1", "1.5", "1.6"]
+
+
+def test_a_run_that_ends_at_its_first_sample_is_saved(tmp_path, capsys):
+    out = tmp_path / "one"
+    assert main(["simulate", "thesis-lagrange4", "--t-max", "1e-300", "--out", str(out), "--json"]) == 0
+    cap = capsys.readouterr()
+    s = json.loads(cap.out)
+    assert s["t_end"] == 0.0 and "no figures" in cap.err
+    tr = load_trajectory(out / "trajectory.npz")
+    assert tr["t"].size == 1 and tr["q"].shape == (4, 1)
+    assert json.loads((out / "summary.json").read_text())["status"] == s["status"]

@@ -158,6 +158,9 @@ def _simulate(args) -> int:
     if out is not None:
         paths = save_run(result, out, figures=not args.no_figures, animation=not args.no_figures)
         summary["files"] = [str(p) for p in paths]
+        if not args.no_figures and result.t.size < 2:
+            print(f"underwalk: note: the run ended at its first sample (t = {result.t_end:g} s): trajectory and"
+                  " summary written, no figures", file=sys.stderr)
     if args.json:
         print(json.dumps(to_jsonable(summary)))
     else:

@@ -192,13 +192,19 @@ def load_trajectory(path) -> dict:
 
 
 def save_run(result, out_dir, figures: bool = True, animation: bool = True) -> list[Path]:
-    """Trajectory, summary and (optionally) the figures and animation of a step."""
+    """Trajectory, summary and (optionally) the figures and animation of a step.
+
+    A run that ended at its first sample (e.g. ``t_max`` below the first
+    step, or a fall detected at t = 0) is saved all the same: its trajectory
+    and summary are written, the figures (which need two samples) are left
+    out.
+    """
     out = Path(out_dir)
     paths = save_trajectory(result, out)
     summary = out / "summary.json"
     atomic_write(summary, json.dumps(to_jsonable(result.summary()), indent=2))
     paths.append(summary)
-    if figures:
+    if figures and np.asarray(result.t).size >= 2:
         from ..viz import save_figures
 
         paths += [Path(p) for p in save_figures(result, out, animation=animation)]

@@ -148,3 +148,15 @@ def test_embedding_default_bounds_come_from_limits(controller, monkeypatch):
     # 0.002 s in steps of at most 1e-6 s needs 2000 steps: the bound of 300 ends the run first
     res = simulate_embedding(controller, ref.q_start, ref.dq_start, t_max=0.002, max_step=1e-6, sample_step=1e-5)
     assert res.status == "step_limit" and res.t_end < 300 * 1e-6 + 1e-12
+
+
+def test_limits_command_lists_every_bound_in_force(monkeypatch, capsys):
+    from underwalk import limits
+    from underwalk.cli.main import main
+
+    monkeypatch.setenv("UNDERWALK_MAX_KNOTS", "7")
+    assert main(["limits"]) == 0
+    out = capsys.readouterr().out
+    for lim in limits.LIMITS.values():
+        assert lim.env in out
+    assert any(line.split()[:2] == ["knots", "7"] for line in out.splitlines())

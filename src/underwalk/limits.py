@@ -103,5 +103,9 @@ def check(name: str, value: float, what: str) -> None:
 
 def describe() -> str:
     """A table of the bounds in force (name, value, environment variable, meaning)."""
-    rows = [f"{lim.name:11s} {get(lim.name):>10g}  {lim.env:26s} {lim.meaning}" for lim in LIMITS.values()]
+    rows = [f"{'bound':12s} {'value':>10s}  {'environment variable':26s} what it bounds"]
+    for lim in LIMITS.values():
+        v = get(lim.name)
+        shown = f"{int(v):>10d}" if lim.integer else f"{v:>10g}"
+        rows.append(f"{lim.name:12s} {shown}  {lim.env:26s} {lim.meaning}")
     return "\n".join(rows)

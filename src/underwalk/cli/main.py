@@ -312,6 +312,14 @@ def _cache(args) -> int:
     return 0
 
 
+def _limits(args) -> int:
+    from .. import limits
+
+    print(limits.describe())
+    print("(set a variable to raise or lower a bound for one run; docs/limits.md)")
+    return 0
+
+
 def _reproduce(args) -> int:
     from ..report import reproduce
 
@@ -398,6 +406,9 @@ def build_parser() -> argparse.ArgumentParser:
     cache = sub.add_parser("cache", help="the generated-code cache ($UNDERWALK_CACHE_DIR)")
     cache.add_argument("action", choices=("info", "clear"))
     cache.set_defaults(func=_cache)
+
+    lim = sub.add_parser("limits", help="the bounds on sizes and run lengths in force, and how to raise them")
+    lim.set_defaults(func=_limits)
 
     rep = sub.add_parser("reproduce", help="run the thesis experiments (4.1.1, 4.2) and write the report")
     rep.add_argument("--out", default="report", help="output directory (default: report)")

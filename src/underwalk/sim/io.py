@@ -13,7 +13,9 @@ Files written by :func:`save_run` into ``out_dir``:
     :meth:`StepResult.summary`.
 
 A failed step (scuff, diverged, ...) is written all the same: nothing it
-computed is lost.
+computed is lost. :func:`save_run` holds a lock on the folder
+(``.underwalk.lock``) while it writes, so two runs saved into one folder at
+the same time do not mix their files.
 
 Every file is written atomically (:func:`atomic_write`): to a temporary file
 with a unique name in the same directory, then renamed over the target, so a
@@ -200,12 +202,14 @@ def save_run(result, out_dir, figures: bool = True, animation: bool = True) -> l
     out.
     """
     out = Path(out_dir)
-    paths = save_trajectory(result, out)
-    summary = out / "summary.json"
-    atomic_write(summary, json.dumps(to_jsonable(result.summary()), indent=2))
-    paths.append(summary)
-    if figures and np.asarray(result.t).size >= 2:
-        from ..viz import save_figures
+    out.mkdir(parents=True, exist_ok=True)
+    with locked(out / ".underwalk.lock", "run folder"):      # one writer at a time: the files belong to one run
+        paths = save_trajectory(result, out)
+        summary = out / "summary.json"
+        atomic_write(summary, json.dumps(to_jsonable(result.summary()), indent=2))
+        paths.append(summary)
+        if figures and np.asarray(result.t).size >= 2:
+            from ..viz import save_figures
 
-        paths += [Path(p) for p in save_figures(result, out, animation=animation)]
+            paths += [Path(p) for p in save_figures(result, out, animation=animation)]
     return paths

@@ -27,7 +27,7 @@ from underwalk.sim import Gains, StopRule
 from underwalk.sim.result import STATUSES
 
 N = int(os.environ.get("UNDERWALK_FUZZ_EXAMPLES", "25"))
-FUZZ = settings(max_examples=N, deadline=None, derandomize=os.environ.get("UNDERWALK_FUZZ_RANDOM") is None,
+FUZZ = settings(max_examples=N, deadline=None, database=None, derandomize=os.environ.get("UNDERWALK_FUZZ_RANDOM") is None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 
 anything = st.one_of(

@@ -35,7 +35,7 @@ N = int(os.environ.get("UNDERWALK_FUZZ_EXAMPLES", "25"))
 #: generous: a call simulates at most 0.3 s of motion (milliseconds of work), but the first call of a
 #: kernel on a cold code cache also derives and compiles it (tens of seconds on a shared 2-core machine)
 WALL = 300.0
-FUZZ = settings(max_examples=N, deadline=None, derandomize=os.environ.get("UNDERWALK_FUZZ_RANDOM") is None,
+FUZZ = settings(max_examples=N, deadline=None, database=None, derandomize=os.environ.get("UNDERWALK_FUZZ_RANDOM") is None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture,
                                        HealthCheck.data_too_large])
 

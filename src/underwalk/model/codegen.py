@@ -69,7 +69,7 @@ from ..errors import UnderwalkError
 __all__ = ["cache_dir", "structure_key", "load_kernels", "generate_source", "cache_entries", "clear_cache",
            "templated_module", "max_links", "check_links", "CodegenError", "cache_report"]
 
-CODEGEN_VERSION = "6"
+CODEGEN_VERSION = "7"
 _HERE = Path(__file__).resolve().parent
 
 
@@ -83,12 +83,19 @@ def cache_dir() -> Path:
     return base / "underwalk"
 
 
-def structure_key(order: tuple[int, ...], actuated: tuple[bool, ...]) -> str:
-    """Hash of everything the generated code depends on."""
+def structure_key(order: tuple[int, ...], actuated: tuple[bool, ...], parents: tuple[int, ...] | None = None,
+                  swing: int | None = None) -> str:
+    """Hash of everything the generated code depends on (a tree's parents and swing link included)."""
     h = hashlib.sha256()
-    h.update(f"v{CODEGEN_VERSION}|order={order}|act={actuated}".encode())
+    n = len(order)
+    tree = "" if _is_chain(n, parents, swing) else f"|parents={tuple(parents)}|swing={swing}"
+    h.update(f"v{CODEGEN_VERSION}|order={order}|act={actuated}{tree}".encode())
     h.update((_HERE / "codegen.py").read_bytes())   # the generator; lagrange.py is not used by it
     return h.hexdigest()[:16]
+
+
+def _is_chain(n: int, parents, swing) -> bool:
+    return (parents is None or tuple(parents) == tuple(range(-1, n - 1))) and (swing is None or swing == n - 1)
 
 
 # --------------------------------------------------------------------------- limits
@@ -121,17 +128,22 @@ def check_links(n: int, what: str = "model") -> None:
 
 
 class _Gen:
-    """Straight-line code of the closed-form chain dynamics (lagrange.py docstring).
+    """Straight-line code of the closed-form tree dynamics (lagrange.py docstring).
 
-    Names in the generated code (chain index j, k = 0..n-1):
-    ``l_j, m_j, c_j, J_j, g`` parameters; ``R_j`` suffix masses; ``gk_j``
-    first moments; ``M_j`` = M_jj; ``ph_j, S_j, C_j`` absolute angles and
-    their sine and cosine; ``w_j`` absolute rates; ``cd_j_k, sd_j_k``
-    cos/sin(phi_j - phi_k) (j < k); ``Dp_j_k`` = D_phi; ``hp_j`` = h_phi;
-    ``Dt_r_s``, ``ht_r`` in relative (chain) coordinates.
+    A serial chain is the tree ``parents = (-1, 0, 1, ..., n-2)``; for it the
+    printed statements are those of the chain generator (same sums, same
+    order, so the same floating-point results).
+
+    Names in the generated code (link index j, k = 0..n-1):
+    ``l_j, m_j, c_j, J_j, g`` parameters; ``R_j`` subtree masses (link j and
+    everything hanging from it); ``gk_j`` first moments; ``M_j`` = M_jj;
+    ``ph_j, S_j, C_j`` absolute angles and their sine and cosine; ``w_j``
+    absolute rates; ``cd_j_k, sd_j_k`` cos/sin(phi_j - phi_k) for j a strict
+    ancestor of k (no other pair couples); ``Dp_j_k`` = D_phi; ``hp_j`` =
+    h_phi; ``Dt_r_s``, ``ht_r`` in relative (tree) coordinates.
     """
 
-    def __init__(self, order, actuated):
+    def __init__(self, order, actuated, parents=None, swing=None):
         self.n = n = len(order)
         self.order = tuple(order)
         inv = [0] * n
@@ -140,6 +152,38 @@ class _Gen:
         self.inv = inv
         # actuated robot coordinates in robot order -> column of u
         self.act = [k for k in range(n) if actuated[order[k]]]
+        par = tuple(range(-1, n - 1)) if parents is None else tuple(int(p) for p in parents)
+        if len(par) != n or par[0] != -1 or any(not (0 <= par[i] < i) for i in range(1, n)):
+            raise CodegenError(f"parents = {par}: need parents[0] = -1 and 0 <= parents[i] < i (topological order)")
+        self.par = par
+        self.swing = n - 1 if swing is None else int(swing)
+        self.children = [[i for i in range(n) if par[i] == j] for j in range(n)]
+        anc = []
+        for i in range(n):
+            a, p = [], par[i]
+            while p >= 0:
+                a.append(p)
+                p = par[p]
+            anc.append(sorted(a))
+        self.anc = anc                                                  # strict ancestors, increasing
+        self.desc = [sorted(k for k in range(n) if j in anc[k]) for j in range(n)]   # strict descendants
+        self.path = anc[self.swing] + [self.swing]                      # links from the stance foot to the swing foot
+        self.is_chain = par == tuple(range(-1, n - 1))
+
+    def related(self, j, k):
+        """Whether links j < k couple in K: j is an ancestor of k."""
+        return j in self.anc[k]
+
+    def pairs(self):
+        return [(j, k) for k in range(self.n) for j in self.anc[k]] if not self.is_chain else \
+            [(j, k) for j in range(self.n) for k in range(j + 1, self.n)]
+
+    def _pairs_sorted(self):
+        return sorted(self.pairs())
+
+    @staticmethod
+    def _sum(terms):
+        return " + ".join(terms) if terms else "0.0"
 
     # ---- pieces
     def params(self):
@@ -148,22 +192,30 @@ class _Gen:
         for j in range(n):
             ls += [f"l_{j} = p[{j}]", f"m_{j} = p[{n + j}]", f"c_{j} = p[{2 * n + j}]", f"J_{j} = p[{3 * n + j}]"]
         ls.append(f"g = p[{4 * n}]")
-        ls.append(f"R_{n - 1} = m_{n - 1}")
-        for k in reversed(range(n - 1)):
-            ls.append(f"R_{k} = R_{k + 1} + m_{k}")
+        for k in reversed(range(n)):
+            ch = self.children[k]
+            ls.append(f"R_{k} = " + "".join(f"R_{c} + " for c in ch) + f"m_{k}" if ch else f"R_{k} = m_{k}")
         for k in range(n):
-            ls.append(f"gk_{k} = m_{k}*c_{k}" + (f" + l_{k}*R_{k + 1}" if k < n - 1 else ""))
+            ls.append(f"gk_{k} = m_{k}*c_{k}" + (f" + l_{k}*{self._below(k)}" if self.children[k] else ""))
         return ls
 
+    def _below(self, k):
+        """Mass hanging from the distal end of link k (an expression)."""
+        ch = self.children[k]
+        return f"R_{ch[0]}" if len(ch) == 1 else "(" + " + ".join(f"R_{c}" for c in ch) + ")"
+
     def diag(self):
-        n = self.n
-        return [f"M_{j} = m_{j}*c_{j}*c_{j} + J_{j}" + (f" + l_{j}*l_{j}*R_{j + 1}" if j < n - 1 else "")
-                for j in range(n)]
+        return [f"M_{j} = m_{j}*c_{j}*c_{j} + J_{j}" + (f" + l_{j}*l_{j}*{self._below(j)}" if self.children[j] else "")
+                for j in range(self.n)]
+
+    def _prox(self, j):
+        """Index of the point at the proximal end of link j (0 the stance foot, i+1 the distal end of link i)."""
+        return self.par[j] + 1
 
     def angles(self):
         inv = self.inv
         ls = [f"ph_0 = q[{inv[0]}]"]
-        ls += [f"ph_{j} = ph_{j - 1} + q[{inv[j]}]" for j in range(1, self.n)]
+        ls += [f"ph_{j} = ph_{self.par[j]} + q[{inv[j]}]" for j in range(1, self.n)]
         for j in range(self.n):
             ls += [f"S_{j} = math.sin(ph_{j})", f"C_{j} = math.cos(ph_{j})"]
         return ls
@@ -171,39 +223,36 @@ class _Gen:
     def rates(self):
         inv = self.inv
         ls = [f"w_0 = dq[{inv[0]}]"]
-        ls += [f"w_{j} = w_{j - 1} + dq[{inv[j]}]" for j in range(1, self.n)]
+        ls += [f"w_{j} = w_{self.par[j]} + dq[{inv[j]}]" for j in range(1, self.n)]
         return ls
 
     def pairs_cos(self):
-        n = self.n
-        return [f"cd_{j}_{k} = C_{j}*C_{k} + S_{j}*S_{k}" for j in range(n) for k in range(j + 1, n)]
+        return [f"cd_{j}_{k} = C_{j}*C_{k} + S_{j}*S_{k}" for j, k in self._pairs_sorted()]
 
     def pairs_sin(self):
-        n = self.n
-        return [f"sd_{j}_{k} = S_{j}*C_{k} - C_{j}*S_{k}" for j in range(n) for k in range(j + 1, n)]
+        return [f"sd_{j}_{k} = S_{j}*C_{k} - C_{j}*S_{k}" for j, k in self._pairs_sorted()]
 
     def dphi_offdiag(self):
-        n = self.n
-        return [f"Dp_{j}_{k} = l_{j}*gk_{k}*cd_{j}_{k}" for j in range(n) for k in range(j + 1, n)]
+        return [f"Dp_{j}_{k} = l_{j}*gk_{k}*cd_{j}_{k}" for j, k in self._pairs_sorted()]
 
-    @staticmethod
-    def dp(j, k):
+    def dp(self, j, k):
         if j == k:
             return f"M_{j}"
-        return f"Dp_{min(j, k)}_{max(j, k)}"
+        a, b = min(j, k), max(j, k)
+        return f"Dp_{a}_{b}" if self.related(a, b) else None
 
     def hphi(self):
-        """h_phi_j = sum_{k != j} M_jk sin(phi_j - phi_k) w_k^2 - g g_j S_j (C_phi dphi + G_phi)."""
+        """h_phi_j = sum_{k ~ j} M_jk sin(phi_j - phi_k) w_k^2 - g g_j S_j (C_phi dphi + G_phi), k over relatives."""
         n = self.n
         ls = [f"ww_{k} = w_{k}*w_{k}" for k in range(n)]
         ls += [f"a_{k} = gk_{k}*ww_{k}" for k in range(1, n)]
-        ls += [f"b_{k} = l_{k}*ww_{k}" for k in range(n - 1)]
+        ls += [f"b_{k} = l_{k}*ww_{k}" for k in range(n - 1) if self.children[k]]
         for j in range(n):
             terms = []
-            up = " + ".join(f"a_{k}*sd_{j}_{k}" for k in range(j + 1, n))
+            up = " + ".join(f"a_{k}*sd_{j}_{k}" for k in self.desc[j])
             if up:
                 terms.append(f"l_{j}*({up})")
-            lo = " + ".join(f"b_{k}*sd_{k}_{j}" for k in range(j))
+            lo = " + ".join(f"b_{k}*sd_{k}_{j}" for k in self.anc[j])
             if lo:
                 terms.append(f"- gk_{j}*({lo})")
             terms.append(f"- g*gk_{j}*S_{j}")
@@ -212,32 +261,32 @@ class _Gen:
         return ls
 
     def suffix_matrix(self, src, dst, symmetric):
-        """dst_r_s = sum_{j >= r, k >= s} src(j, k); ``src`` maps (j, k) to a name."""
-        n = self.n
+        """dst_r_s = sum_{j in sub(r), k in sub(s)} src(j, k) (T^T A T); ``src`` maps (j, k) to a name or None (zero).
+
+        ``sub(r)`` is link r and its descendants; for a chain these are suffix sums.
+        """
+        n, ch = self.n, self.children
         ls = []
-        # column suffix sums U_j_k = sum_{i >= j} src(i, k)
+        # U_j_k = sum_{i in sub(j)} src(i, k)
         for k in range(n):
-            ls.append(f"U_{n - 1}_{k} = {src(n - 1, k)}")
-            for j in reversed(range(n - 1)):
-                ls.append(f"U_{j}_{k} = U_{j + 1}_{k} + {src(j, k)}")
+            for j in reversed(range(n)):
+                s = src(j, k)
+                ls.append(f"U_{j}_{k} = " + self._sum([f"U_{c}_{k}" for c in ch[j]] + ([s] if s else [])))
         for r in range(n):
             s_lo = r if symmetric else 0
-            ls.append(f"{dst}_{r}_{n - 1} = U_{r}_{n - 1}")
-            for s in reversed(range(s_lo, n - 1)):
-                ls.append(f"{dst}_{r}_{s} = {dst}_{r}_{s + 1} + U_{r}_{s}")
+            for s in reversed(range(s_lo, n)):
+                ls.append(f"{dst}_{r}_{s} = " + self._sum([f"{dst}_{r}_{c}" for c in ch[s]] + [f"U_{r}_{s}"]))
         return ls
 
     def suffix_vector(self, src, dst):
-        n = self.n
-        ls = [f"{dst}_{n - 1} = {src}_{n - 1}"]
-        ls += [f"{dst}_{r} = {dst}_{r + 1} + {src}_{r}" for r in reversed(range(n - 1))]
-        return ls
+        ch = self.children
+        return [f"{dst}_{r} = " + self._sum([f"{dst}_{c}" for c in ch[r]] + [f"{src}_{r}"]) for r in reversed(range(self.n))]
 
     def dtheta(self):
         return self.suffix_matrix(self.dp, "Dt", True)
 
     def robot_matrix(self, name, dst, symmetric):
-        """Write the chain-coordinate scalars ``dst_r_s`` into array ``name`` in robot order."""
+        """Write the tree-coordinate scalars ``dst_r_s`` into array ``name`` in robot order."""
         n, o = self.n, self.order
         ls = []
         for a in range(n):
@@ -252,20 +301,21 @@ class _Gen:
         return [f"{name}[{a}] = {dst}_{self.order[a]}" for a in range(self.n)]
 
     def torque_phi(self):
-        """tq_j = (T^-T B u)_j = tau_theta_j - tau_theta_{j+1}."""
+        """f_j = (T^-T B u)_j - hp_j with (T^-T tau)_j = tau_theta_j - sum_{children c of j} tau_theta_c."""
         n = self.n
         tt = ["0.0"] * n
         for col, a in enumerate(self.act):
             tt[self.order[a]] = f"u[{col}]"
         ls = []
         for j in range(n):
-            nxt = tt[j + 1] if j + 1 < n else "0.0"
-            e = tt[j] if nxt == "0.0" else (f"-{nxt}" if tt[j] == "0.0" else f"{tt[j]} - {nxt}")
-            ls.append(f"f_{j} = {e} - hp_{j}" if e != "0.0" else f"f_{j} = -hp_{j}")
+            pos = [] if tt[j] == "0.0" else [tt[j]]
+            neg = [tt[c] for c in self.children[j] if tt[c] != "0.0"]
+            e = " - ".join(pos + neg) if pos else "".join(f"-{x}" if i == 0 else f" - {x}" for i, x in enumerate(neg))
+            ls.append(f"f_{j} = {e} - hp_{j}" if e else f"f_{j} = -hp_{j}")
         return ls
 
     def cholesky(self, A, f, x):
-        """Solve A x = f (A SPD, lower entries ``A(i, j)``, i >= j) in unrolled straight-line code."""
+        """Solve A x = f (A SPD, lower entries ``A(i, j)``, i >= j; None = 0) in unrolled straight-line code."""
         n = self.n
         ls = []
         for j in range(n):
@@ -273,7 +323,7 @@ class _Gen:
             ls.append(f"L_{j}_{j} = math.sqrt({s})")
             ls.append(f"r_{j} = 1.0 / L_{j}_{j}")
             for i in range(j + 1, n):
-                s = A(i, j) + "".join(f" - L_{i}_{k}*L_{j}_{k}" for k in range(j))
+                s = (A(i, j) or "0.0") + "".join(f" - L_{i}_{k}*L_{j}_{k}" for k in range(j))
                 ls.append(f"L_{i}_{j} = ({s})*r_{j}")
         for i in range(n):
             s = f(i) + "".join(f" - L_{i}_{k}*z_{k}" for k in range(i))
@@ -290,15 +340,14 @@ class _Gen:
                 + self.robot_matrix(D, "Dt", True) + self.robot_vector(h, "ht"))
 
     def forward_body(self, out="out"):
-        n, o = self.n, self.order
+        n = self.n
         ls = (self.params() + self.diag() + self.angles() + self.rates() + self.pairs_cos() + self.pairs_sin()
               + self.dphi_offdiag() + self.hphi() + self.torque_phi())
         ls += self.cholesky(lambda i, j: self.dp(i, j), lambda i: f"f_{i}", "ap")
-        # ddtheta_r = ddphi_r - ddphi_{r-1}; robot order
+        # ddtheta_r = ddphi_r - ddphi_parent(r); robot order
         ls.append(f"{out}[{self.inv[0]}] = ap_0")
         for r in range(1, n):
-            ls.append(f"{out}[{self.inv[r]}] = ap_{r} - ap_{r - 1}")
-        del o
+            ls.append(f"{out}[{self.inv[r]}] = ap_{r} - ap_{self.par[r]}")
         return ls
 
 
@@ -316,7 +365,7 @@ def _prune(lines, ret=None):
     kept = []
     for ln in reversed(lines):
         target, _, expr = ln.partition(" = ")
-        if "[" in target or target in needed or not _:
+        if "[" in target or target.strip() in needed or not _:      # (strip: assignments inside an if block)
             kept.append(ln)
             needed.update(_NAME.findall(expr if _ else ln))
             if "[" in target:
@@ -335,15 +384,22 @@ def _function(name, args, lines, ret=None, inline=False):
     return out
 
 
-def generate_source(order: tuple[int, ...], actuated: tuple[bool, ...]) -> str:
-    """Python/numba source of the kernels of a chain structure.
+def generate_source(order: tuple[int, ...], actuated: tuple[bool, ...], parents: tuple[int, ...] | None = None,
+                    swing: int | None = None) -> str:
+    """Python/numba source of the kernels of a chain or tree structure.
 
     Parameters
     ----------
     order : tuple of int
-        Robot ordering of the chain coordinates (``q[k] = theta[order[k]]``).
+        Robot ordering of the tree coordinates (``q[k] = theta[order[k]]``).
     actuated : tuple of bool
-        Actuated chain joints (chain order).
+        Actuated joints (link order).
+    parents : tuple of int, optional
+        ``parents[i]``: the link whose distal end link ``i`` hangs from
+        (``-1`` for link 0, the stance foot's link; ``parents[i] < i``).
+        Default: the serial chain ``(-1, 0, ..., n-2)``.
+    swing : int, optional
+        Link whose distal end is the swing foot (default ``n - 1``).
 
     Returns
     -------
@@ -351,11 +407,11 @@ def generate_source(order: tuple[int, ...], actuated: tuple[bool, ...]) -> str:
         The module text: straight-line code of the closed form of
         :mod:`underwalk.model.lagrange` (O(n^2) statements per kernel, O(n^3)
         for the unrolled Cholesky solve), no loops, no slice assignments.
+        For a chain the text is that of the chain generator.
     """
-    G = _Gen(order, actuated)
+    G = _Gen(order, actuated, parents, swing)
     n = G.n
     check_links(n, "generated kernels")
-    m = max(len(G.act), 1)
     src = [
         '"""Generated by underwalk.model.codegen: do not edit (regenerated when stale)."""',
         "import math",
@@ -365,14 +421,19 @@ def generate_source(order: tuple[int, ...], actuated: tuple[bool, ...]) -> str:
         f"ORDER = {G.order!r}",
         f"ACTUATED = {tuple(G.act)!r}",
     ]
+    if not G.is_chain or G.swing != n - 1:
+        src += [f"PARENTS = {G.par!r}", f"SWING = {G.swing}"]
     base = G.params() + G.diag() + G.angles()
     src += _function("mass_matrix", ["q", "p"],
                      base + G.pairs_cos() + G.dphi_offdiag() + G.dtheta()
                      + [f"D = np.empty(({n}, {n}))"] + G.robot_matrix("D", "Dt", True), "D")
-    # C_phi[j, k] = M_jk sin(phi_j - phi_k) w_k; M_jk = l_j gk_k for j < k
+
+    # C_phi[j, k] = M_jk sin(phi_j - phi_k) w_k; M_jk = l_j gk_k for j an ancestor of k, 0 for unrelated links
     def cphi(j, k):
         if j == k:
             return "0.0"
+        if not G.related(min(j, k), max(j, k)):
+            return None
         if j < k:
             return f"l_{j}*gk_{k}*sd_{j}_{k}*w_{k}"
         return f"(-l_{k}*gk_{j}*sd_{k}_{j}*w_{k})"
@@ -395,53 +456,66 @@ def generate_source(order: tuple[int, ...], actuated: tuple[bool, ...]) -> str:
     src += _function("forward_dynamics", ["q", "dq", "u", "p"],
                      [f"out = np.empty({n})", "forward_dynamics_into(q, dq, u, p, out)"], "out")
     kin = " + ".join([f"M_{j}*w_{j}*w_{j}" for j in range(n)]
-                     + [f"2.0*Dp_{j}_{k}*w_{j}*w_{k}" for j in range(n) for k in range(j + 1, n)])
+                     + [f"2.0*Dp_{j}_{k}*w_{j}*w_{k}" for j, k in G._pairs_sorted()])
     src += _function("kinetic_energy", ["q", "dq", "p"],
                      base + G.rates() + G.pairs_cos() + G.dphi_offdiag() + [f"K = 0.5*({kin})"], "K")
     src += _function("potential_energy", ["q", "p"],
                      G.params() + G.angles() + ["P = g*(" + " + ".join(f"gk_{j}*C_{j}" for j in range(n)) + ")"], "P")
+    # points: x_0 the stance foot (link 0's proximal end), x_{j+1} the distal end of link j
     jp = [f"X = np.empty(({n + 1}, 2))", "X[0, 0] = 0.0", "X[0, 1] = 0.0", "x_0 = 0.0", "y_0 = 0.0"]
     for j in range(n):
-        jp += [f"x_{j + 1} = x_{j} + l_{j}*S_{j}", f"y_{j + 1} = y_{j} + l_{j}*C_{j}",
+        a = G._prox(j)
+        jp += [f"x_{j + 1} = x_{a} + l_{j}*S_{j}", f"y_{j + 1} = y_{a} + l_{j}*C_{j}",
                f"X[{j + 1}, 0] = x_{j + 1}", f"X[{j + 1}, 1] = y_{j + 1}"]
     src += _function("joint_positions", ["q", "p"], G.params() + G.angles() + jp, "X")
     cp = [f"X = np.empty(({n}, 2))", "x_0 = 0.0", "y_0 = 0.0"]
     for j in range(n):
-        cp += [f"X[{j}, 0] = x_{j} + c_{j}*S_{j}", f"X[{j}, 1] = y_{j} + c_{j}*C_{j}"]
-        if j < n - 1:
-            cp += [f"x_{j + 1} = x_{j} + l_{j}*S_{j}", f"y_{j + 1} = y_{j} + l_{j}*C_{j}"]
+        a = G._prox(j)
+        cp += [f"X[{j}, 0] = x_{a} + c_{j}*S_{j}", f"X[{j}, 1] = y_{a} + c_{j}*C_{j}"]
+        if G.children[j]:
+            cp += [f"x_{j + 1} = x_{a} + l_{j}*S_{j}", f"y_{j + 1} = y_{a} + l_{j}*C_{j}"]
     src += _function("com_positions", ["q", "p"], G.params() + G.angles() + cp, "X")
+    path = G.path
     src += _function("foot_position", ["q", "p"],
                      G.params() + G.angles()
-                     + ["X = np.empty(2)", "X[0] = " + " + ".join(f"l_{j}*S_{j}" for j in range(n)),
-                        "X[1] = " + " + ".join(f"l_{j}*C_{j}" for j in range(n))], "X")
-    # d foot / d theta_r = sum_{j >= r} l_j (C_j, -S_j)
-    fj = [f"jx_{n - 1} = l_{n - 1}*C_{n - 1}", f"jy_{n - 1} = -l_{n - 1}*S_{n - 1}"]
-    for r in reversed(range(n - 1)):
-        fj += [f"jx_{r} = jx_{r + 1} + l_{r}*C_{r}", f"jy_{r} = jy_{r + 1} - l_{r}*S_{r}"]
+                     + ["X = np.empty(2)", "X[0] = " + " + ".join(f"l_{j}*S_{j}" for j in path),
+                        "X[1] = " + " + ".join(f"l_{j}*C_{j}" for j in path)], "X")
+    # d foot / d theta_r = sum_{j on the path, j in sub(r)} l_j (C_j, -S_j): zero off the path
+    s0 = path[-1]
+    fj = [f"jx_{s0} = l_{s0}*C_{s0}", f"jy_{s0} = -l_{s0}*S_{s0}"]
+    for r, nxt in zip(reversed(path[:-1]), reversed(path[1:])):
+        fj += [f"jx_{r} = jx_{nxt} + l_{r}*C_{r}", f"jy_{r} = jy_{nxt} - l_{r}*S_{r}"]
     fj.append(f"Jf = np.empty((2, {n}))")
     for a in range(n):
-        fj += [f"Jf[0, {a}] = jx_{G.order[a]}", f"Jf[1, {a}] = jy_{G.order[a]}"]
+        r = G.order[a]
+        fj += ([f"Jf[0, {a}] = jx_{r}", f"Jf[1, {a}] = jy_{r}"] if r in path
+               else [f"Jf[0, {a}] = 0.0", f"Jf[1, {a}] = 0.0"])
     src += _function("foot_jacobian", ["q", "p"], G.params() + G.angles() + fj, "Jf")
     src += _function("foot_velocity", ["q", "dq", "p"],
                      G.params() + G.angles() + G.rates()
-                     + ["V = np.empty(2)", "V[0] = " + " + ".join(f"l_{j}*w_{j}*C_{j}" for j in range(n)),
-                        "V[1] = -(" + " + ".join(f"l_{j}*w_{j}*S_{j}" for j in range(n)) + ")"], "V")
+                     + ["V = np.empty(2)", "V[0] = " + " + ".join(f"l_{j}*w_{j}*C_{j}" for j in path),
+                        "V[1] = -(" + " + ".join(f"l_{j}*w_{j}*S_{j}" for j in path) + ")"], "V")
     # allocation-free scalar variants for guards and event functions in compiled loops
     src += _function("foot_state", ["q", "dq", "p"],
                      G.params() + G.angles() + G.rates()
-                     + ["x = " + " + ".join(f"l_{j}*S_{j}" for j in range(n)),
-                        "y = " + " + ".join(f"l_{j}*C_{j}" for j in range(n)),
-                        "vx = " + " + ".join(f"l_{j}*w_{j}*C_{j}" for j in range(n)),
-                        "vy = -(" + " + ".join(f"l_{j}*w_{j}*S_{j}" for j in range(n)) + ")"],
+                     + ["x = " + " + ".join(f"l_{j}*S_{j}" for j in path),
+                        "y = " + " + ".join(f"l_{j}*C_{j}" for j in path),
+                        "vx = " + " + ".join(f"l_{j}*w_{j}*C_{j}" for j in path),
+                        "vy = -(" + " + ".join(f"l_{j}*w_{j}*S_{j}" for j in path) + ")"],
                      "(x, y, vx, vy)", inline=True)
-    jp1 = ["x = 0.0", "y = 0.0"]
-    for j in range(n):
-        jp1 += [f"if i > {j}:", f"    x += l_{j}*math.sin(ph_{j})", f"    y += l_{j}*math.cos(ph_{j})"]
-    src += _function("joint_point", ["q", "p", "i"],
-                     [ln for ln in G.params() + G.angles() if not ln.startswith(("S_", "C_"))] + jp1,
-                     "(x, y)", inline=True)
-    del m
+    nosc = [ln for ln in G.params() + G.angles() if not ln.startswith(("S_", "C_"))]
+    if G.is_chain:
+        jp1 = ["x = 0.0", "y = 0.0"]
+        for j in range(n):
+            jp1 += [f"if i > {j}:", f"    x += l_{j}*math.sin(ph_{j})", f"    y += l_{j}*math.cos(ph_{j})"]
+    else:     # point i > 0 is the distal end of link i-1: the sum over that link's path from the stance foot
+        jp1 = ["x = 0.0", "y = 0.0"]
+        for i in range(1, n + 1):
+            links = G.anc[i - 1] + [i - 1]
+            jp1 += [f"{'if' if i == 1 else 'elif'} i == {i}:",
+                    "    x = " + " + ".join(f"l_{j}*math.sin(ph_{j})" for j in links),
+                    "    y = " + " + ".join(f"l_{j}*math.cos(ph_{j})" for j in links)]
+    src += _function("joint_point", ["q", "p", "i"], nosc + jp1, "(x, y)", inline=True)
     return "\n".join(src) + "\n"
 
 
@@ -910,13 +984,17 @@ def _announce_compiles(name: str, n: int) -> None:
     _announce_compiles.installed = True
 
 
-def load_kernels(order: tuple[int, ...], actuated: tuple[bool, ...]):
-    """Return the compiled kernel module for a chain structure.
+def load_kernels(order: tuple[int, ...], actuated: tuple[bool, ...], parents: tuple[int, ...] | None = None,
+                 swing: int | None = None):
+    """Return the compiled kernel module for a chain or tree structure.
 
     Parameters
     ----------
     order, actuated
         Structure of the chain (see :class:`underwalk.model.chain.Coordinates`).
+    parents, swing
+        A tree's parent table and swing-foot link (:func:`generate_source`);
+        default the serial chain.
 
     Returns
     -------
@@ -935,10 +1013,15 @@ def load_kernels(order: tuple[int, ...], actuated: tuple[bool, ...]):
 
     n = len(order)
     check_links(n, "generated kernels")
-    key = structure_key(order, actuated)
+    chain = _is_chain(n, parents, swing)
+    if not chain:
+        parents, swing = tuple(int(p) for p in parents), (n - 1 if swing is None else int(swing))
+        _Gen(order, actuated, parents, swing)        # check the table before anything is hashed or written
+    key = structure_key(order, actuated, None if chain else parents, None if chain else swing)
     name = f"underwalk_gen_{key}"
     t0 = time.perf_counter()
-    module, path, generated = _load(name, lambda: generate_source(order, actuated))
+    make = (lambda: generate_source(order, actuated)) if chain else (lambda: generate_source(order, actuated, parents, swing))
+    module, path, generated = _load(name, make)
     if n >= PROGRESS_MIN_LINKS:
         _announce_compiles(name, n)
     if generated and n >= PROGRESS_MIN_LINKS:

@@ -5,6 +5,14 @@ is recomputed here from the chain parameters (conventions:
 :mod:`underwalk.model.chain`), so these functions also serve as an
 independent check of the compiled kernels.
 
+Trees (a link hanging from the distal end of any earlier link, e.g. a torso
+on the hip): the same formulas with the ancestor table ``T`` (``phi = T
+theta``) in place of the prefix sums: ``r_ci = sum_k w_ik e_k`` with ``w_ik =
+l_k`` for k a strict ancestor of i and ``c_i`` for k = i, so ``d r_ci / d
+theta_j = sum_k w_ik T_kj t_k``; the swing foot is the distal end of link
+``params.swing``. :func:`relabel` swaps two symmetric leg branches and leaves
+the links on the hip (the torso) where they are (:func:`walker_legs`).
+
 Extended coordinates
 --------------------
 ``q_e = (q, p_x, p_y)``: the robot coordinates followed by the world position
@@ -69,6 +77,8 @@ __all__ = [
     "ground_reaction_multiplier",
     "swing_foot_height",
     "to_ground_frame",
+    "walker_legs",
+    "ground_reaction_along",
 ]
 
 
@@ -132,6 +142,8 @@ def _geometry(model: Model, q: np.ndarray):
     """
     n, L, _m, c, _I, _g = _unpack(model)
     theta = model.coords.to_chain(q)
+    if not model.params.is_chain:
+        return _tree_geometry(model, theta)
     phi = np.cumsum(theta)
     s, co = np.sin(phi), np.cos(phi)
     e = np.stack((s, co), axis=1)
@@ -141,6 +153,47 @@ def _geometry(model: Model, q: np.ndarray):
     tri = _tri(n)
     Jc = (S[:n, None, :] - S[None, :n, :] + (c[:, None] * t)[:, None, :]) * tri[:, :, None]
     Jfoot = S[n][None, :] - S[:n]
+    return theta, e, t, S, Jc, Jfoot
+
+
+def _tree_tables(params):
+    """``(T, w, f)`` of a tree: ancestor table, COM weights and swing-foot weights, link order.
+
+    ``T[i, j] = 1`` if link j is link i or an ancestor (``phi = T theta``);
+    ``w[i, k] = l_k`` for k a strict ancestor of i, ``c_i`` for k = i (``r_ci =
+    sum_k w[i, k] e_k``); ``f[k] = l_k`` for k on the path to the swing foot
+    (``r_foot = sum_k f_k e_k``).
+    """
+    n = params.n
+    T = params.ancestor_table()
+    L = np.array([lk.length for lk in params.links])
+    c = np.array([lk.com for lk in params.links])
+    w = (T - np.eye(n)) * L[None, :] + np.diag(c)
+    f = np.zeros(n)
+    f[list(params.path())] = L[list(params.path())]
+    return T, w, f
+
+
+def _tree_geometry(model: Model, theta: np.ndarray):
+    """:func:`_geometry` of a tree: ``d r_ci / d theta_j = sum_k w[i, k] T[k, j] t_k``.
+
+    ``S`` (n+1, 2) holds the points as :meth:`Model.joint_positions` orders
+    them, with ``t`` in place of ``e`` (row 0 the stance foot, row i+1 the
+    distal end of link i).
+    """
+    params = model.params
+    n = params.n
+    T, w, f = _tree_tables(params)
+    phi = T @ theta
+    s, co = np.sin(phi), np.cos(phi)
+    e = np.stack((s, co), axis=1)
+    t = np.stack((co, -s), axis=1)
+    S = np.zeros((n + 1, 2))
+    L = np.array([lk.length for lk in params.links])
+    for i in range(n):
+        S[i + 1] = S[params.parents[i] + 1] + L[i] * t[i]
+    Jc = np.einsum("ik,kj,kx->ijx", w, T, t)
+    Jfoot = np.einsum("k,kj,kx->jx", f, T, t)
     return theta, e, t, S, Jc, Jfoot
 
 
@@ -183,24 +236,38 @@ class _Coefficients:
         order = np.asarray(model.coords.order, dtype=np.intp)
         self.n = n
         self.inverse = np.asarray(model.coords.inverse, dtype=np.intp)
-        W = np.zeros((n, n, n))
-        for i in range(n):
-            for a in range(n):
-                j = order[a]
-                for k in range(j, i):
-                    W[i, a, k] = L[k]
-                if j <= i:
-                    W[i, a, i] = c[i]
+        chain = model.params.is_chain
+        #: ancestor table of a tree (phi = T theta); None for a chain (phi = cumsum theta)
+        self.T = None
+        if chain:
+            W = np.zeros((n, n, n))
+            for i in range(n):
+                for a in range(n):
+                    j = order[a]
+                    for k in range(j, i):
+                        W[i, a, k] = L[k]
+                    if j <= i:
+                        W[i, a, i] = c[i]
+            tri = _tri(n)[:, order]                          # [i, a] = d phi_i / d q_a
+            F = L[None, :] * (np.arange(n)[None, :] >= order[:, None])
+        else:
+            # J_ci[:, a] = sum_k w[i, k] T[k, order[a]] t_k; the swing foot's with f_k T[k, order[a]]
+            T, w, f = _tree_tables(model.params)
+            self.T = T
+            W = w[:, None, :] * T[:, order].T[None, :, :]
+            tri = T[:, order]
+            F = f[None, :] * T[:, order].T
         self.Q = np.einsum("i,iak,ibl->abkl", m, W, W).reshape(n * n, n * n)
-        tri = _tri(n)[:, order]                              # [i, a] = d phi_i / d q_a
         self.R = (tri.T * I) @ tri
         Wm = np.tensordot(m, W, axes=1)                      # (n, n) [a, k]
-        F = L[None, :] * (np.arange(n)[None, :] >= order[:, None])
         Z = np.zeros((n, n))
         # rows (cross_x, cross_y, foot_x, foot_y) = G @ (cos phi, sin phi); t_k = (cos phi_k, -sin phi_k)
         self.G = np.block([[Wm, Z], [Z, -Wm], [F, Z], [Z, -F]])
-        # M a_G = sum_k omega_k d^2 e_k/dt^2: omega_k = m_k c_k + l_k sum_{i>k} m_i
-        self.omega = m * c + L * (m.sum() - np.cumsum(m))
+        # M a_G = sum_k omega_k d^2 e_k/dt^2: omega_k = m_k c_k + l_k (mass hanging from link k's distal end)
+        if chain:
+            self.omega = m * c + L * (m.sum() - np.cumsum(m))
+        else:
+            self.omega = m * c + L * ((self.T - np.eye(n)).T @ m)
         self.weight = float(m.sum() * _g)
         self.asymmetry = _asymmetry(model, _SYM_RTOL)
         K0 = np.zeros((n + 4, n + 4))
@@ -228,7 +295,7 @@ def _kkt(model: Model, q: np.ndarray) -> np.ndarray:
     """The symmetric impact matrix ``[[D_e, E^T], [E, 0]]``, (n+4, n+4), robot coordinates."""
     co = _coefficients(model)
     n = co.n
-    phi = np.cumsum(q[co.inverse])
+    phi = np.cumsum(q[co.inverse]) if co.T is None else co.T @ q[co.inverse]
     D = (co.Q @ np.cos(np.subtract.outer(phi, phi)).ravel()).reshape(n, n)
     rows = (co.G @ np.concatenate((np.cos(phi), np.sin(phi)))).reshape(4, n)
     K = co.K0.copy()
@@ -392,8 +459,49 @@ def is_symmetric(model: Model, rtol: float = 1e-9) -> bool:
     return _asymmetry(model, rtol) is None
 
 
+def walker_legs(params) -> tuple[tuple[int, ...], int, tuple[int, ...]]:
+    """The legs of a tree walker: ``(path, hip_link, others)`` or ``ParameterError``.
+
+    ``path`` are the links from the stance foot to the swing foot (0-based),
+    an even number ``2 h`` of them: the stance leg ``path[:h]`` and the swing
+    leg ``path[h:]``; the hip is the distal end of ``hip_link = path[h-1]``.
+    ``others`` are the remaining links (a torso ...); each must hang from the
+    hip or from another of them, so that they stay where they are when the
+    legs swap. A chain is a tree with ``others = ()``.
+    """
+    path = tuple(params.path())
+    others = tuple(i for i in range(params.n) if i not in path)
+    if not others:
+        return path, path[(len(path) - 1) // 2] if path else 0, ()
+    if len(path) % 2:
+        raise ParameterError(f"the path from the stance foot to the swing foot has {len(path)} links: the two legs"
+                             " of a walker need the same number of links")
+    hip = path[len(path) // 2 - 1]
+    for i in others:
+        p = params.parents[i]
+        if p != hip and p not in others:
+            raise ParameterError(f"link {i + 1} hangs from link {p + 1}, not from the hip (the distal end of link"
+                                 f" {hip + 1}) or a link above it: the legs cannot swap around it")
+    return path, hip, others
+
+
 def _asymmetry(model: Model, rtol: float) -> str | None:
     _check_model(model)
+    if not model.params.is_chain:
+        try:
+            path, _hip, _others = walker_legs(model.params)
+        except ParameterError as exc:
+            return str(exc)
+        links = [model.params.links[i] for i in path]
+        n = len(links)
+        for i, a in enumerate(links):
+            b = links[n - 1 - i].reversed()
+            for attr in ("length", "mass", "com", "inertia"):
+                x, y = getattr(a, attr), getattr(b, attr)
+                if abs(x - y) > rtol * max(abs(x), abs(y), 1e-300):
+                    return (f"leg link {path[i] + 1} {attr} = {x!r} but link {path[n - 1 - i] + 1} read from its"
+                            f" other end has {y!r}")
+        return None
     links = model.params.links
     n = len(links)
     for i, a in enumerate(links):
@@ -441,6 +549,8 @@ def relabel(model: Model, q, dq=None, *,
     if why is not None:
         raise ParameterError(f"{model.name}: relabel needs a symmetric walker (link i = link n+1-i reversed): {why}")
     n = model.n
+    if not model.params.is_chain:
+        return _relabel_tree(model, q, dq)
     th = model.coords.to_chain(_vec(q, n, "q"))
     new = np.empty(n)
     new[0] = math.remainder(float(th.sum()) - math.pi, 2 * math.pi)   # phi_n + pi = phi_n - pi (mod 2 pi)
@@ -458,6 +568,74 @@ def relabel(model: Model, q, dq=None, *,
     dnew[0] = dth.sum()
     dnew[1:] = -dth[:0:-1]
     return q_new, model.coords.from_chain(dnew)
+
+
+def _near(v: float, ref: float) -> float:
+    """The representative of ``v`` mod 2 pi nearest ``ref``."""
+    return v + 2 * math.pi * round((ref - v) / (2 * math.pi))
+
+
+def _relabel_tree(model: Model, q, dq=None):
+    r""":func:`relabel` of a tree walker (:func:`walker_legs`): the legs swap, the other links stay.
+
+    Along the legs ``path = (P_0 .. P_{2h-1})`` as for a chain::
+
+        theta'_{P_0} = phi_{P_{2h-1}} + pi,   theta'_{P_j} = -theta_{P_{2h-j}}   (j >= 1)
+
+    A link ``t`` on the hip keeps its absolute angle: its parent, link
+    ``P_{h-1}``, now has ``phi' = phi_{P_h} + pi``, so
+    ``theta'_t = theta_t - theta_{P_h} - pi`` (representative nearest
+    ``theta_t``), ``dtheta'_t = dtheta_t - dtheta_{P_h}``; links further up keep
+    their relative angles.
+    """
+    params = model.params
+    n = model.n
+    path, hip, others = walker_legs(params)
+    L = len(path)
+    th = model.coords.to_chain(_vec(q, n, "q"))
+    phi = params.ancestor_table() @ th
+    new = th.copy()
+    new[path[0]] = math.remainder(float(phi[path[-1]]) - math.pi, 2 * math.pi)
+    if new[path[0]] <= -math.pi:
+        new[path[0]] += 2 * math.pi
+    for j in range(1, L):
+        new[path[j]] = _near(-th[path[L - j]], th[path[L - j]])
+    first = path[L // 2]                      # the swing leg's first link, P_h
+    for t in others:
+        if params.parents[t] == hip:
+            new[t] = _near(th[t] - th[first] - math.pi, th[t])
+    q_new = model.coords.from_chain(new)
+    if dq is None:
+        return q_new
+    dth = model.coords.to_chain(_vec(dq, n, "dq"))
+    dnew = dth.copy()
+    dnew[path[0]] = float((params.ancestor_table() @ dth)[path[-1]])
+    for j in range(1, L):
+        dnew[path[j]] = -dth[path[L - j]]
+    for t in others:
+        if params.parents[t] == hip:
+            dnew[t] = dth[t] - dth[first]
+    return q_new, model.coords.from_chain(dnew)
+
+
+def ground_reaction_along(model: Model, q, dq, ddq, slope: float = 0.0) -> np.ndarray:
+    """Stance-foot ground reaction ``(tangential, normal)`` (2, N) [N] at N states, chains and trees.
+
+    Newton, ``F = M (a_G + g e_y)`` with ``M a_G = sum_k omega_k (t_k ddphi_k -
+    e_k dphi_k^2)`` (:func:`ground_reaction`), vectorized; ``q, dq, ddq``
+    (n, N) robot coordinates; ``phi = T theta`` with the ancestor table.
+    """
+    co = _coefficients(model)
+    g = _slope(slope)
+    inv = co.inverse
+    T = co.T if co.T is not None else _tri(co.n)
+    phi, dphi, ddphi = T @ np.asarray(q, float)[inv], T @ np.asarray(dq, float)[inv], T @ np.asarray(ddq, float)[inv]
+    s, c = np.sin(phi), np.cos(phi)
+    w2 = dphi * dphi
+    fx = co.omega @ (c * ddphi - s * w2)
+    fy = co.omega @ (-s * ddphi - c * w2) + co.weight
+    cg, sg = math.cos(g), math.sin(g)
+    return np.stack((cg * fx - sg * fy, sg * fx + cg * fy))
 
 
 def swing_foot_height(model: Model, q, slope: float = 0.0) -> float:
@@ -511,9 +689,12 @@ def ground_reaction(model: Model, q, dq, tau=None, *, slope: float = 0.0) -> np.
     g = _slope(slope)
     ddq = model.forward_dynamics(q, dq, _tau(model, tau))
     inv = co.inverse
-    phi = np.cumsum(q[inv])
-    dphi = np.cumsum(dq[inv])
-    ddphi = np.cumsum(ddq[inv])
+    if co.T is None:
+        phi = np.cumsum(q[inv])
+        dphi = np.cumsum(dq[inv])
+        ddphi = np.cumsum(ddq[inv])
+    else:
+        phi, dphi, ddphi = co.T @ q[inv], co.T @ dq[inv], co.T @ ddq[inv]
     s, c = np.sin(phi), np.cos(phi)
     # M a_G = sum_i m_i a_ci = sum_k omega_k d^2 e_k / dt^2, d^2 e_k/dt^2 = t_k ddphi_k - e_k dphi_k^2
     w2 = dphi * dphi
@@ -530,6 +711,12 @@ def _hessians(model: Model, q: np.ndarray) -> np.ndarray:
     for ``max(j, k) <= i``, else 0.
     """
     n, L, _m, c, _I, _g = _unpack(model)
+    if not model.params.is_chain:
+        # H[i, j, k] = -sum_r w[i, r] T[r, j] T[r, k] e_r  (r on link i's path, in both subtrees)
+        T, w, _f = _tree_tables(model.params)
+        phi = T @ model.coords.to_chain(q)
+        e = np.stack((np.sin(phi), np.cos(phi)), axis=1)
+        return -np.einsum("ir,rj,rk,rx->ijkx", w, T, T, e)
     phi = np.cumsum(model.coords.to_chain(q))
     e = np.stack((np.sin(phi), np.cos(phi)), axis=1)
     P = np.zeros((n + 1, 2))

@@ -25,7 +25,7 @@ from ..errors import ParameterError, ShapeError
 from .chain import CHAIN, Coordinates
 from .params import ChainParams
 
-__all__ = ["Model", "planar_chain"]
+__all__ = ["Model", "planar_chain", "planar_tree"]
 
 
 def _vec(x, n: int, name: str) -> np.ndarray:
@@ -43,7 +43,7 @@ def _vec(x, n: int, name: str) -> np.ndarray:
 
 
 class Model:
-    """Euler-Lagrange model of a planar serial chain, compiled.
+    """Euler-Lagrange model of a planar serial chain or kinematic tree, compiled.
 
     Parameters
     ----------
@@ -76,7 +76,11 @@ class Model:
         self._p.flags.writeable = False
         from .codegen import load_kernels
 
-        self.kernels, self.kernel_path, self.generated = load_kernels(coords.order, params.actuated)
+        if params.is_chain:
+            self.kernels, self.kernel_path, self.generated = load_kernels(coords.order, params.actuated)
+        else:
+            self.kernels, self.kernel_path, self.generated = load_kernels(coords.order, params.actuated,
+                                                                          params.parents, params.swing)
         act = [k for k in range(self.n) if params.actuated[coords.order[k]]]
         B = np.zeros((self.n, len(act)))
         for col, k in enumerate(act):
@@ -107,12 +111,16 @@ class Model:
         """The :class:`~underwalk.model.lagrange.SymbolicModel` (derived on first use)."""
         from .lagrange import derive
 
-        return derive(self.coords, self.params.actuated)
+        if self.params.is_chain:
+            return derive(self.coords, self.params.actuated)
+        return derive(self.coords, self.params.actuated, parents=self.params.parents, swing=self.params.swing)
 
     def with_params(self, params: ChainParams, name: str | None = None) -> Model:
         """Same structure, other parameters: reuses the compiled kernels."""
         if params.n != self.n or params.actuated != self.params.actuated:
             raise ParameterError("with_params needs the same number of links and actuation")
+        if params.parents != self.params.parents or params.swing != self.params.swing:
+            raise ParameterError("with_params needs the same tree (parents and swing link)")
         new = object.__new__(type(self))
         new.__dict__.update(self.__dict__)
         new.__dict__.pop("symbolic", None)
@@ -189,7 +197,14 @@ class Model:
     # ------------------------------------------------------------------ kinematics
 
     def joint_positions(self, q) -> np.ndarray:
-        """Joint positions p_0 (pivot) .. p_n (free end), (n+1, 2) [m]."""
+        """Joint positions p_0 (pivot) .. p_n (free end), (n+1, 2) [m].
+
+        Row 0 is the stance foot (link 1's proximal end) and row ``i`` (1..n)
+        the *distal end of link i* (chain order). For a chain these are the
+        joints in order and row n the swing foot; for a tree the swing foot
+        is row ``params.swing + 1`` and a link's proximal joint is row
+        ``params.parents[i] + 1``.
+        """
         return self.kernels.joint_positions(_vec(q, self.n, "q"), self._p)
 
     def com_positions(self, q) -> np.ndarray:
@@ -253,4 +268,30 @@ def planar_chain(lengths, masses, coms, inertias, gravity: float = 9.81, actuate
         Link names.
     """
     params = ChainParams.from_arrays(lengths, masses, coms, inertias, gravity, actuated, names)
+    return Model(params)
+
+
+def planar_tree(lengths, masses, coms, inertias, parents, swing: int | None = None, gravity: float = 9.81,
+                actuated=None, names=None) -> Model:
+    """A planar kinematic tree pinned at the origin, in tree coordinates.
+
+    Parameters
+    ----------
+    lengths, masses, coms, inertias : sequence of float, length n
+        As :func:`planar_chain`.
+    parents : sequence of int, length n
+        0-based parent link of each link (``-1`` for link 1, whose proximal end
+        is the stance foot); ``parents[i] < i``. Link ``i`` hangs from the
+        distal end of its parent (:class:`~underwalk.model.params.ChainParams`).
+    swing : int, optional
+        0-based link whose distal end is the swing foot (default the last).
+
+    Notes
+    -----
+    Coordinates: ``theta_1`` is link 1's absolute angle from the upward
+    vertical (clockwise positive), ``theta_i`` the angle of link ``i`` relative
+    to its parent link; ``phi = T theta`` with the ancestor table ``T``
+    (:meth:`ChainParams.ancestor_table`).
+    """
+    params = ChainParams.from_arrays(lengths, masses, coms, inertias, gravity, actuated, names, parents, swing)
     return Model(params)

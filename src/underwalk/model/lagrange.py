@@ -1,4 +1,8 @@
-"""Symbolic Euler-Lagrange derivation of a planar n-link chain (thesis ch. 3).
+"""Symbolic Euler-Lagrange derivation of a planar n-link chain or tree (thesis ch. 3).
+
+Trees (a link hanging from the distal end of any earlier link) use the same
+closed form with the ancestor table: :func:`tree_inertia_coefficients`,
+``phi = T theta`` and subtree sums instead of suffix sums.
 
 The kinetic energy of a serial chain, written in the absolute link angles
 ``phi_j = theta_1 + ... + theta_j``, has a closed form (product-to-sum, no
@@ -40,7 +44,7 @@ import sympy as sp
 
 from .chain import Coordinates
 
-__all__ = ["SymbolicModel", "derive"]
+__all__ = ["SymbolicModel", "derive", "inertia_coefficients", "tree_inertia_coefficients"]
 
 
 @dataclass
@@ -139,6 +143,48 @@ def _cos_sum(angles):
     return sp.cos(sp.Add(*angles)) if angles else sp.Integer(1)
 
 
+def tree_inertia_coefficients(L, m, c, J, parents):
+    """Absolute-angle inertia and gravity coefficients of a planar kinematic tree.
+
+    Link ``i`` hangs from the distal end of ``parents[i]`` (``-1``: the stance
+    foot). The COM of link ``i`` is ``sum_{k in anc(i)} l_k e_k + c_i e_i``, so
+    ``|v_ci|^2`` pairs only links on one path from the stance foot and::
+
+        M_jk = l_j g_k   (j a strict ancestor of k),   0 for links on different branches,
+        M_jj = m_j c_j^2 + I_j + l_j^2 R_j,   g_k = m_k c_k + l_k R_k,
+
+    with ``R_k`` the mass hanging from the distal end of link k (all its
+    strict descendants). A chain is ``parents = (-1, 0, ..., n-2)``.
+
+    Returns ``(M, gk)`` as :func:`inertia_coefficients`.
+    """
+    n = len(L)
+    sub = list(m)
+    for k in reversed(range(1, n)):
+        sub[parents[k]] = sub[parents[k]] + sub[k]
+    below = [sub[k] - m[k] for k in range(n)]
+    gk = [m[k] * c[k] + L[k] * below[k] for k in range(n)]
+    anc = _ancestors(parents)
+    M = [[0] * n for _ in range(n)]
+    for j in range(n):
+        M[j][j] = m[j] * c[j] ** 2 + J[j] + L[j] ** 2 * below[j]
+    for k in range(n):
+        for j in anc[k]:
+            M[j][k] = M[k][j] = L[j] * gk[k]
+    return M, gk
+
+
+def _ancestors(parents):
+    out = []
+    for i in range(len(parents)):
+        a, p = [], parents[i]
+        while p >= 0:
+            a.append(p)
+            p = parents[p]
+        out.append(sorted(a))
+    return out
+
+
 def inertia_coefficients(L, m, c, J):
     """Absolute-angle inertia and gravity coefficients of a serial chain.
 
@@ -170,20 +216,23 @@ def inertia_coefficients(L, m, c, J):
     return M, gk
 
 
-def _suffix2(A, n):
-    """``B[r][s] = sum_{j >= r, k >= s} A[j][k]`` (the congruence T^T A T)."""
+def _suffix2(A, n, parents=None):
+    """``B[r][s] = sum_{j >= r, k >= s} A[j][k]`` (the congruence T^T A T).
+
+    For a tree (``parents``) the sums run over the subtrees ``sub(r)``,
+    ``sub(s)`` (a link and its descendants) instead of the suffixes.
+    """
+    if parents is None:
+        parents = tuple(range(-1, n - 1))
+    kids = [[i for i in range(n) if parents[i] == j] for j in range(n)]
     col = [[None] * n for _ in range(n)]
     for k in range(n):
-        acc = sp.Integer(0)
         for j in reversed(range(n)):
-            acc = acc + A[j][k]
-            col[j][k] = acc
+            col[j][k] = sp.Add(*[col[c][k] for c in kids[j]], A[j][k])
     out = [[None] * n for _ in range(n)]
     for r in range(n):
-        acc = sp.Integer(0)
         for s in reversed(range(n)):
-            acc = acc + col[r][s]
-            out[r][s] = acc
+            out[r][s] = sp.Add(*[out[r][c] for c in kids[s]], col[r][s])
     return out
 
 
@@ -191,8 +240,9 @@ def _suffix2(A, n):
 EXPAND_MAX_LINKS = 6
 
 
-def derive(coords: Coordinates, actuated: tuple[bool, ...], progress=None) -> SymbolicModel:
-    """Derive D, C, G, energies and kinematics for a chain.
+def derive(coords: Coordinates, actuated: tuple[bool, ...], progress=None, *, parents=None,
+           swing: int | None = None) -> SymbolicModel:
+    """Derive D, C, G, energies and kinematics for a chain or a tree.
 
     Parameters
     ----------
@@ -203,6 +253,11 @@ def derive(coords: Coordinates, actuated: tuple[bool, ...], progress=None) -> Sy
     progress : callable, optional
         Called with one line of text per phase (e.g. ``print`` to stderr).
         By default chains of 8 or more links report their phases on stderr.
+    parents : tuple of int, optional
+        A tree's parent table (:class:`underwalk.model.params.ChainParams`);
+        default the chain. ``joints`` are then the stance foot followed by the
+        distal end of each link (link order), and ``foot`` is the distal end
+        of link ``swing`` (default the last).
 
     Notes
     -----
@@ -237,25 +292,34 @@ def derive(coords: Coordinates, actuated: tuple[bool, ...], progress=None) -> Sy
 
     inv = coords.inverse
     order = coords.order
+    par = tuple(range(-1, n - 1)) if parents is None else tuple(int(p) for p in parents)
+    anc = _ancestors(par)
     th = [q[inv[j]] for j in range(n)]       # chain angle j in robot symbols
     dth = [dq[inv[j]] for j in range(n)]
-    phi = [sp.Add(*th[: i + 1]) for i in range(n)]
-    dphi = [sp.Add(*dth[: i + 1]) for i in range(n)]
-    M, gk = inertia_coefficients(L, m, c, J)
+    phi = [sp.Add(*[th[k] for k in anc[i] + [i]]) for i in range(n)]
+    dphi = [sp.Add(*[dth[k] for k in anc[i] + [i]]) for i in range(n)]
+    M, gk = tree_inertia_coefficients(L, m, c, J, par) if parents is not None else inertia_coefficients(L, m, c, J)
     M = [[sp.expand(e) for e in row] for row in M]
     gk = [sp.expand(e) for e in gk]
 
-    # cos/sin(phi_j - phi_k) for j > k: a sum of consecutive relative angles
-    cos_d = {(j, k): _cos_sum(th[k + 1: j + 1]) for j in range(n) for k in range(j)}
-    sin_d = {(j, k): sp.sin(sp.Add(*th[k + 1: j + 1])) for j in range(n) for k in range(j)}
+    # cos/sin(phi_j - phi_k) for k an ancestor of j: the sum of the relative angles from k (exclusive) to j
+    def _between(j, k):
+        return [th[i] for i in anc[j] + [j] if i > k and i not in anc[k] and i != k]
+    cos_d = {(j, k): _cos_sum(_between(j, k)) for j in range(n) for k in anc[j]}
+    sin_d = {(j, k): sp.sin(sp.Add(*_between(j, k))) for j in range(n) for k in anc[j]}
 
     def cphi(j, k):
-        return sp.Integer(1) if j == k else cos_d[max(j, k), min(j, k)]
+        if j == k:
+            return sp.Integer(1)
+        a, b = max(j, k), min(j, k)
+        return cos_d[a, b] if (a, b) in cos_d else sp.Integer(0)
 
     def sphi(j, k):  # sin(phi_j - phi_k)
         if j == k:
             return sp.Integer(0)
-        return sin_d[j, k] if j > k else -sin_d[k, j]
+        if (j, k) in sin_d:
+            return sin_d[j, k]
+        return -sin_d[k, j] if (k, j) in sin_d else sp.Integer(0)
 
     K = sp.Rational(1, 2) * sp.Add(*[M[j][k] * cphi(j, k) * dphi[j] * dphi[k]
                                      for j in range(n) for k in range(n)])
@@ -264,17 +328,14 @@ def derive(coords: Coordinates, actuated: tuple[bool, ...], progress=None) -> Sy
 
     joints = [(sp.Integer(0), sp.Integer(0))]
     coms_xy = []
-    x = sp.Integer(0)
-    y = sp.Integer(0)
     for i in range(n):
+        x, y = joints[par[i] + 1]
         coms_xy.append((x + c[i] * sp.sin(phi[i]), y + c[i] * sp.cos(phi[i])))
-        x = x + L[i] * sp.sin(phi[i])
-        y = y + L[i] * sp.cos(phi[i])
-        joints.append((x, y))
+        joints.append((x + L[i] * sp.sin(phi[i]), y + L[i] * sp.cos(phi[i])))
     P = expand(g * sp.Add(*[gk[j] * sp.cos(phi[j]) for j in range(n)]))
 
     Dphi = [[M[j][k] * cphi(j, k) for k in range(n)] for j in range(n)]
-    Dth = _suffix2(Dphi, n)
+    Dth = _suffix2(Dphi, n, par)
     D = sp.Matrix(n, n, lambda a, b: sp.expand(Dth[order[a]][order[b]]) if a <= b else 0)
     for a in range(n):
         for b in range(a):
@@ -282,11 +343,11 @@ def derive(coords: Coordinates, actuated: tuple[bool, ...], progress=None) -> Sy
     say("mass matrix")
 
     Cphi = [[M[j][k] * sphi(j, k) * dphi[k] for k in range(n)] for j in range(n)]
-    Cth = _suffix2(Cphi, n)
+    Cth = _suffix2(Cphi, n, par)
     C = sp.Matrix(n, n, lambda a, b: expand(Cth[order[a]][order[b]]))
     say("Coriolis matrix")
     Gphi = [-g * gk[j] * sp.sin(phi[j]) for j in range(n)]
-    Gth = [sp.Add(*Gphi[r:]) for r in range(n)]
+    Gth = [sp.Add(*[Gphi[k] for k in range(n) if k == r or r in anc[k]]) for r in range(n)]
     G = sp.Matrix([expand(Gth[order[a]]) for a in range(n)])
 
     act_robot = [k for k in range(n) if actuated[coords.order[k]]]
@@ -294,4 +355,7 @@ def derive(coords: Coordinates, actuated: tuple[bool, ...], progress=None) -> Sy
     for col, k in enumerate(act_robot):
         B[k, col] = 1
     say("done")
-    return SymbolicModel(q, dq, L, m, c, J, g, D, C, G, K, P, joints, coms_xy, B, coords)
+    model = SymbolicModel(q, dq, L, m, c, J, g, D, C, G, K, P, joints, coms_xy, B, coords)
+    if swing is not None and swing != n - 1:
+        model.__dict__["foot"] = sp.Matrix(joints[swing + 1])
+    return model

@@ -1,4 +1,4 @@
-"""Physical parameters of a planar chain: what a robot *is*.
+"""Physical parameters of a planar chain or kinematic tree: what a robot *is*.
 
 Frozen dataclasses with units and validation. They know nothing about how the
 model is evaluated; :mod:`underwalk.model.dynamics` turns them into numbers.
@@ -76,22 +76,35 @@ class Link:
 
 @dataclass(frozen=True)
 class ChainParams:
-    """Parameters of a planar serial chain pinned at the origin.
+    """Parameters of a planar serial chain or kinematic tree pinned at the origin.
 
     Parameters
     ----------
     links : sequence of Link
-        Links from the ground pivot (link 1) to the free end (link n).
+        Links from the ground pivot (link 1) to the free end (link n); for a
+        tree, in topological order (every link after its parent).
     gravity : float
         Gravitational acceleration [m/s^2], >= 0, acting along -y.
     actuated : sequence of bool, optional
-        Which chain joints carry a motor. Default: the ground pivot is passive,
-        all other joints are actuated (the walker's stance foot is a point foot).
+        Which joints carry a motor (joint ``i`` is the proximal joint of link
+        ``i``). Default: the ground pivot is passive, all other joints are
+        actuated (the walker's stance foot is a point foot).
+    parents : sequence of int, optional
+        0-based parent of each link: link ``i`` hangs from the distal end of
+        link ``parents[i]``; ``parents[0] = -1`` (link 1's proximal end is the
+        stance foot at the origin) and ``0 <= parents[i] < i``. Default: the
+        serial chain ``(-1, 0, 1, ..., n-2)``. Stored normalized (always the
+        full tuple).
+    swing : int, optional
+        0-based index of the link whose distal end is the swing foot (the
+        "free end" of the foot kernels and of the impact). Default ``n - 1``.
     """
 
     links: tuple[Link, ...]
     gravity: float = 9.81
     actuated: tuple[bool, ...] = field(default=())
+    parents: tuple[int, ...] = field(default=())
+    swing: int | None = None
 
     def __post_init__(self) -> None:
         links = tuple(self.links)
@@ -109,6 +122,25 @@ class ChainParams:
                 f"actuated has {len(act)} entries but the chain has {len(links)} links"
             )
         act = tuple(bool(a) for a in act)
+        n = len(links)
+        par = tuple(self.parents) if len(self.parents) else tuple(range(-1, n - 1))
+        if len(par) != n:
+            raise ParameterError(f"parents has {len(par)} entries but there are {n} links")
+        for i, p in enumerate(par):
+            if isinstance(p, bool) or not isinstance(p, (int, np.integer)):
+                raise ParameterError(f"parents[{i}] = {p!r}: must be an integer link index")
+        par = tuple(int(p) for p in par)
+        if par[0] != -1:
+            raise ParameterError(f"parents[0] = {par[0]!r}: the first link hangs from the stance foot, parent -1")
+        for i in range(1, n):
+            if not (0 <= par[i] < i):
+                raise ParameterError(f"parents[{i}] = {par[i]!r}: link {i + 1} must hang from an earlier link,"
+                                     f" a 0-based index in 0..{i - 1} (links in topological order)")
+        sw = n - 1 if self.swing is None else self.swing
+        if isinstance(sw, bool) or not isinstance(sw, (int, np.integer)) or not 0 <= sw < n:
+            raise ParameterError(f"swing = {sw!r}: the swing-foot link must be a 0-based link index in 0..{n - 1}")
+        object.__setattr__(self, "parents", par)
+        object.__setattr__(self, "swing", int(sw))
         object.__setattr__(self, "links", links)
         object.__setattr__(self, "gravity", g)
         object.__setattr__(self, "actuated", act)
@@ -117,6 +149,43 @@ class ChainParams:
     def n(self) -> int:
         """Number of links (= degrees of freedom)."""
         return len(self.links)
+
+    @property
+    def is_chain(self) -> bool:
+        """Whether this is the serial chain (every link on the previous one, swing foot at link n's end)."""
+        n = self.n
+        return self.parents == tuple(range(-1, n - 1)) and self.swing == n - 1
+
+    def ancestors(self, i: int) -> tuple[int, ...]:
+        """Strict ancestors of link ``i`` (0-based), from the stance foot's link up (increasing)."""
+        out = []
+        p = self.parents[i]
+        while p >= 0:
+            out.append(p)
+            p = self.parents[p]
+        return tuple(reversed(out))
+
+    def children(self, i: int) -> tuple[int, ...]:
+        """Links hanging from the distal end of link ``i`` (0-based)."""
+        return tuple(k for k, p in enumerate(self.parents) if p == i)
+
+    def ancestor_table(self) -> np.ndarray:
+        """``T[i, j] = 1`` if link ``j`` is link ``i`` or one of its ancestors, (n, n).
+
+        The absolute angles are ``phi = T theta`` (tree coordinates: ``theta_1``
+        absolute, ``theta_i`` relative to the parent link); for a chain ``T`` is
+        the lower-triangular matrix of ones.
+        """
+        n = self.n
+        T = np.eye(n)
+        for i in range(n):
+            for j in self.ancestors(i):
+                T[i, j] = 1.0
+        return T
+
+    def path(self) -> tuple[int, ...]:
+        """Links from the stance foot to the swing foot (link 1 .. the swing link), 0-based."""
+        return self.ancestors(self.swing) + (self.swing,)
 
     def vector(self) -> np.ndarray:
         """Packed parameter vector used by the compiled kernels.
@@ -133,8 +202,9 @@ class ChainParams:
     def from_arrays(cls, lengths: Sequence[float], masses: Sequence[float],
                     coms: Sequence[float], inertias: Sequence[float],
                     gravity: float = 9.81, actuated: Sequence[bool] | None = None,
-                    names: Sequence[str] | None = None) -> ChainParams:
-        """Build from per-link arrays; the arrays must all have length n."""
+                    names: Sequence[str] | None = None, parents: Sequence[int] | None = None,
+                    swing: int | None = None) -> ChainParams:
+        """Build from per-link arrays; the arrays must all have length n (``parents``, ``swing``: a tree)."""
         arrays = {"lengths": lengths, "masses": masses, "coms": coms, "inertias": inertias}
         sizes = {}
         for key, arr in arrays.items():
@@ -149,16 +219,22 @@ class ChainParams:
         links = tuple(
             Link(lengths[i], masses[i], coms[i], inertias[i], names[i]) for i in range(n)
         )
-        return cls(links, gravity, tuple(actuated) if actuated is not None else ())
+        return cls(links, gravity, tuple(actuated) if actuated is not None else (),
+                   tuple(parents) if parents is not None else (), swing)
 
     def table(self) -> str:
-        """Plain-text table of the parameters with units."""
-        rows = [("link", "length [m]", "mass [kg]", "com [m]", "inertia [kg cm^2]", "actuated")]
+        """Plain-text table of the parameters with units (a tree adds the parent of each link, 1-based)."""
+        tree = not self.is_chain
+        rows = [("link", "length [m]", "mass [kg]", "com [m]", "inertia [kg cm^2]", "actuated")
+                + (("hangs from",) if tree else ())]
         for i, (k, a) in enumerate(zip(self.links, self.actuated)):
+            par = ("stance foot" if self.parents[i] < 0 else f"end of link {self.parents[i] + 1}",) if tree else ()
             rows.append((f"{i + 1} {k.name}", f"{k.length:.6g}", f"{k.mass:.6g}",
-                         f"{k.com:.6g}", f"{k.inertia * 1e4:.6g}", "yes" if a else "no"))
+                         f"{k.com:.6g}", f"{k.inertia * 1e4:.6g}", "yes" if a else "no") + par)
         widths = [max(len(r[j]) for r in rows) for j in range(len(rows[0]))]
         lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows]
         lines.insert(1, "  ".join("-" * w for w in widths))
         lines.append(f"gravity g = {self.gravity:g} m/s^2 (along -y)")
+        if tree:
+            lines.append(f"swing foot: distal end of link {self.swing + 1}")
         return "\n".join(lines)

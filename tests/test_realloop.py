@@ -400,3 +400,30 @@ def test_robustness_cli(tmp_path, capsys):
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["reused"] == 2
     assert main(["robustness", "compass-gait", "--samples", "0", "--steps", "1", "--out", str(tmp_path)]) != 0
     assert "--samples" in capsys.readouterr().err
+
+
+def test_margins_bracket_the_boundary(tmp_path):
+    from underwalk.studies.margins import margins
+
+    sc = load_scenario("compass-gait")
+    res = margins(sc, steps=5, seed=0, settings=("plant_error",), realloop={"rate": 5e-3}, iterations=5)
+    m = res["margins"]["plant_error"]
+    lo, hi = m["walks"], m["fails"]
+    assert hi is not None and 0.0 <= lo < hi <= 0.5
+    assert hi - lo <= 0.5 / 2 ** 5 * (1 + 1e-12)        # five halvings of [0, 0.5]
+    # the bracket is what it says: re-walked from the scenario with the same seed (the same perturbation direction)
+    for v, walks in ((lo, True), (hi, False)):
+        r = walker_from_scenario(sc, steps=5, realloop={"rate": 5e-3, "seed": 0, "plant_error": v}).run()
+        assert (r.status == "completed") == walks
+    assert len(m["trials"]) == 2 + 5
+
+
+def test_margins_cli(tmp_path, capsys):
+    from underwalk.cli.main import main
+
+    assert main(["robustness", "compass-gait", "--margins", "counts", "--steps", "1", "--rate", "5e-3", "--out",
+                 str(tmp_path), "--quiet", "--iterations", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "| counts |" in out and (tmp_path / "margins.json").exists() and (tmp_path / "margins.md").exists()
+    assert main(["robustness", "compass-gait", "--steps", "1", "--out", str(tmp_path)]) != 0
+    assert "--samples" in capsys.readouterr().err

@@ -9,6 +9,7 @@ __all__ = ["register"]
 
 
 def _run(args) -> int:
+    from ..errors import ConfigError
     from ..scenario import load_scenario
     from ..sim.io import to_jsonable
     from ..studies.robustness import robustness
@@ -22,6 +23,10 @@ def _run(args) -> int:
             how = "reused" if reused else f"{rec['status']}, {rec['steps_completed']} steps"
             print(f"  sample {done}/{total} (seed {rec['seed']}): {how}", file=sys.stderr, flush=True)
 
+    if args.margins is not None:
+        return _margins(args, sc, loop)
+    if args.samples is None:
+        raise ConfigError("--samples is needed (or --margins for the bisection of the settings)")
     res = robustness(sc, samples=args.samples, steps=args.steps, out=args.out, seed=args.seed, realloop=loop,
                      dq1=args.dq1, gain=args.gain, worst=args.worst, figures=not args.no_figures, progress=progress)
     s = res.summary
@@ -41,6 +46,30 @@ def _run(args) -> int:
     return 0
 
 
+def _margins(args, sc, loop) -> int:
+    from ..sim.io import atomic_write, prepare_out_dir, to_jsonable
+    from ..studies.margins import MARGIN_SETTINGS, margins, margins_table
+
+    out = prepare_out_dir(args.out)
+    which = tuple(MARGIN_SETTINGS) if args.margins == "all" else tuple(w.strip() for w in args.margins.split(","))
+
+    def progress(setting, value, steps, status):
+        if not args.quiet:
+            print(f"  {setting} = {value:.6g}: {status}, {steps} steps", file=sys.stderr, flush=True)
+
+    res = margins(sc, steps=args.steps, seed=args.seed, settings=which, realloop=loop, dq1=args.dq1, gain=args.gain,
+                  iterations=args.iterations, progress=progress)
+    table = margins_table(res)
+    atomic_write(out / "margins.json", json.dumps(to_jsonable(res), indent=1))
+    atomic_write(out / "margins.md", table + "\n")
+    if args.json:
+        print(json.dumps(to_jsonable(res)))
+    else:
+        print(table)
+        print(f"  wrote {out}")
+    return 0
+
+
 def register(sub) -> None:
     p = sub.add_parser("robustness", help="Monte Carlo over perturbed plants and noise seeds (sampled-data loop)",
                        description="Walk N copies of a scenario for K steps under the sampled-data loop, each with"
@@ -48,7 +77,7 @@ def register(sub) -> None:
                        " steps, the distributions, and save the worst samples as scenario files that reproduce"
                        " them. Resumable: rerun the same command to continue an interrupted study.")
     p.add_argument("scenario", help="scenario name or TOML file (its [realloop] table, if any, is the base)")
-    p.add_argument("--samples", type=int, required=True, help="number of samples N")
+    p.add_argument("--samples", type=int, default=None, help="number of samples N (the Monte Carlo study)")
     p.add_argument("--steps", type=int, required=True, help="steps K each sample should walk")
     p.add_argument("--out", required=True, help="study folder (resumed when it holds the same study)")
     p.add_argument("--seed", type=int, default=0, help="the study's seed (default 0)")
@@ -65,6 +94,10 @@ def register(sub) -> None:
     g.add_argument("--velocity", default=None, help="velocity estimator (true, backward, five_point, lowpass,"
                    " butterworth)")
     g.add_argument("--max-torque", dest="max_torque", type=float, default=None, help="torque limit [N m]")
+    p.add_argument("--margins", nargs="?", const="all", default=None,
+                   help="instead of the Monte Carlo study: bisect plant_error, rate, counts, max_torque (or a comma"
+                   " list of them) for the limit at which the gait still walks K steps (margins.json, margins.md)")
+    p.add_argument("--iterations", type=int, default=10, help="bisection steps per margin (default 10)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON line")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--no-figures", action="store_true", help="no robustness.png")

@@ -1,0 +1,128 @@
+"""The walkers of the literature: three-link walker (Westervelt et al. 2007) and RABBIT (two parameter sets).
+
+Checked against their sources' own descriptions: the book's three point masses (energies
+written out here), the COM distances from the joints the data files name, and the walker
+interface (legs swap, torso stays).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from underwalk import robots
+from underwalk.errors import ConfigError
+from underwalk.model import contact as C
+from underwalk.robots.links import data_path, load_link_file
+
+
+@pytest.fixture(scope="module")
+def three():
+    return robots.get("three-link-walker")
+
+
+@pytest.fixture(scope="module")
+def rabbit():
+    return robots.get("rabbit")
+
+
+@pytest.fixture(scope="module")
+def rabbit03():
+    return robots.get("rabbit-hzd2003")
+
+
+def test_three_link_walker_is_the_books_point_mass_model(three):
+    """K and P of the tree equal those of the book's point masses m (r/2 on each leg), Mh (hip), Mt (L from the hip)."""
+    pm = three.point_masses
+    r, m, Mh, Mt, L, g = (pm[k] for k in ("r", "m", "Mh", "Mt", "L", "g"))
+    assert (r, m, Mh, Mt, L, g) == (1.0, 5.0, 15.0, 10.0, 0.5, 9.8)      # the book's numbers, read from the data file
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        q, dq = rng.uniform(-1, 1, 3), rng.uniform(-2, 2, 3)
+        q[1] += math.pi
+        a1, a2, a3 = q[0], q[0] + q[1], q[0] + q[2]              # absolute angles of stance leg, swing leg, torso
+        w1, w2, w3 = dq[0], dq[0] + dq[1], dq[0] + dq[2]
+
+        def e(a):
+            return np.array([math.sin(a), math.cos(a)])
+
+        def t(a):
+            return np.array([math.cos(a), -math.sin(a)])
+
+        hip, vhip = r * e(a1), r * t(a1) * w1
+        pts = [(m, r / 2 * e(a1), r / 2 * t(a1) * w1), (Mh, hip, vhip),
+               (m, hip + r / 2 * e(a2), vhip + r / 2 * t(a2) * w2), (Mt, hip + L * e(a3), vhip + L * t(a3) * w3)]
+        K = sum(0.5 * mi * v @ v for mi, _p, v in pts)
+        P = sum(mi * g * p[1] for mi, p, _v in pts)
+        assert three.kinetic_energy(q, dq) == pytest.approx(K, rel=1e-13)    # sums of 4-10 terms: rounding
+        assert three.potential_energy(q) == pytest.approx(P, rel=1e-13, abs=1e-12)
+    assert three.m == 2 and three.actuated_indices == (1, 2)
+    assert three.hip_joint == 1
+    np.testing.assert_allclose(three.hip_position(np.array([0.1, math.pi, 0.0])), [r * math.sin(0.1), r * math.cos(0.1)])
+
+
+@pytest.mark.parametrize("name", ["three-link-walker", "rabbit", "rabbit-hzd2003"])
+def test_walkers_are_symmetric_and_relabel_keeps_the_torso(name):
+    model = robots.get(name)
+    assert model.is_symmetric()
+    n = model.n
+    rng = np.random.default_rng(2)
+    q, dq = rng.uniform(-0.5, 0.5, n), rng.uniform(-1, 1, n)
+    hip = model.hip_joint - 1 + 1       # the swing thigh is the link after the hip link
+    q[hip] += math.pi
+    qn, dqn = model.relabel(q, dq)
+    X, Xn = model.joint_positions(q), model.joint_positions(qn)
+    foot = model.foot_position(q)
+    torso = n - 1
+    # the torso's tip stays where it is; the hip stays the hip
+    np.testing.assert_allclose(Xn[torso + 1] + foot, X[torso + 1], atol=1e-12)
+    np.testing.assert_allclose(Xn[model.hip_joint] + foot, X[model.hip_joint], atol=1e-12)
+    q2, dq2 = model.relabel(qn, dqn)
+    np.testing.assert_allclose(q2, q, atol=1e-12)
+    np.testing.assert_allclose(dq2, dq, atol=1e-12)
+    # impact at a posture with both feet down: the new stance foot at rest
+    res = C.impact(model, q, dq)
+    v = res.lift_off_velocity + model.foot_jacobian(q) @ res.dq
+    assert np.abs(v).max() <= 1e-12 * np.abs(dq).max() * 5       # solve rounding
+
+
+def _com_from(model, q, link, joint):
+    return float(np.linalg.norm(model.com_positions(q)[link] - model.joint_positions(q)[joint]))
+
+
+def test_rabbit_com_distances_from_the_joints_the_source_names(rabbit, rabbit03):
+    """Chevallereau et al. 2003: torso 0.24 from the hip, femur 0.11 from the hip, tibia 0.24 from the knee;
+    Table I of the HZD paper: 0.2, 0.163, 0.128 measured the same way (data files say so)."""
+    q = np.array([0.2, -0.3, math.pi + 0.4, 0.5, 0.1])
+    # points: 0 stance foot, 1 stance knee, 2 hip, 3 swing knee, 4 swing foot, 5 torso tip
+    for model, (torso, femur, tibia) in ((rabbit, (0.24, 0.11, 0.24)), (rabbit03, (0.2, 0.163, 0.128))):
+        assert _com_from(model, q, 0, 1) == pytest.approx(tibia, abs=1e-14)      # stance tibia from the knee
+        assert _com_from(model, q, 1, 2) == pytest.approx(femur, abs=1e-14)      # stance femur from the hip
+        assert _com_from(model, q, 2, 2) == pytest.approx(femur, abs=1e-14)      # swing femur from the hip
+        assert _com_from(model, q, 3, 3) == pytest.approx(tibia, abs=1e-14)      # swing tibia from the knee
+        assert _com_from(model, q, 4, 2) == pytest.approx(torso, abs=1e-14)      # torso from the hip
+    assert sum(k.mass for k in rabbit.params.links) == pytest.approx(32.0)        # 12 + 2 (6.8 + 3.2)
+    assert sum(k.mass for k in rabbit03.params.links) == pytest.approx(40.0)      # 20 + 2 (6.8 + 3.2)
+    assert rabbit.params.parents == (-1, 0, 1, 2, 1) and rabbit.params.swing == 3
+    assert rabbit.actuated_indices == (1, 2, 3, 4) and rabbit.hip_joint == 2
+
+
+def test_link_file_messages(tmp_path):
+    base = (data_path("rabbit.toml")).read_text()
+    cases = [
+        (base.replace('parent = "swing femur"', 'parent = "nope"'), r"robot.links\[3\].parent = 'nope': no earlier link"),
+        (base.replace("mass = 12.0", "mass = -12.0"), r"robot.links\[4\].mass = -12.0 kg: must be > 0"),
+        (base.replace('swing = "swing tibia"', 'swing = "foot"'), r"robot.swing = 'foot': no link of that name"),
+        (base.replace("com = 0.11                    # from the hip", "com = 0.5"),
+         r"robot.links\[2\].com = 0.5 m: must be <= 0.4"),
+        (base.replace('com_from = "distal"           # 0.11 m from the hip', 'com_from = "knee"'),
+         r"robot.links\[1\].com_from = 'knee'"),
+        (base.replace("inertia = 1.33", "inertia = 1.33\ncolour = 1"), r"robot.links\[4\].colour: unknown key"),
+    ]
+    for i, (text, match) in enumerate(cases):
+        p = tmp_path / f"bad{i}.toml"
+        p.write_text(text)
+        with pytest.raises(ConfigError, match=str(p).replace(".", r"\.") + ": " + match):
+            load_link_file(p)

@@ -427,3 +427,34 @@ def test_margins_cli(tmp_path, capsys):
     assert "| counts |" in out and (tmp_path / "margins.json").exists() and (tmp_path / "margins.md").exists()
     assert main(["robustness", "compass-gait", "--steps", "1", "--out", str(tmp_path)]) != 0
     assert "--samples" in capsys.readouterr().err
+
+
+def test_plant_from_a_second_parts_file(tmp_path):
+    from underwalk.errors import ConfigError
+    from underwalk.robots.parts import ctu_parts_path
+
+    text = ctu_parts_path().read_text()
+    assert text.count("mass = 0.0645") == 2            # the half knee actuators of shank and thigh
+    (tmp_path / "same.toml").write_text(text)
+    (tmp_path / "heavy.toml").write_text(text.replace("mass = 0.0645", "mass = 0.1145"))
+    sc = load_scenario("thesis-lagrange4")
+    nominal = sc.robot()
+    # relative to the scenario file's folder
+    scp = tmp_path / "sc.toml"
+    scp.write_text(sc.with_changes(realloop={"rate": 1e-3, "plant_parts": "heavy.toml"}).to_toml())
+    su = walker_from_scenario(load_scenario(scp), steps=1)
+    plant = su.walker.plant
+    assert np.array_equal(su.walker.controller.model.p, nominal.p)     # the controller keeps the nominal model
+    m_nom = np.array([lk.mass for lk in nominal.params.links])
+    m_pl = np.array([lk.mass for lk in plant.params.links])
+    # each of the four links carries one half knee actuator: +0.05 kg each, nothing else of the masses changes
+    assert np.allclose(m_pl - m_nom, 0.05, rtol=0, atol=1e-12)
+    # the shipped parts file as the plant: the nominal plant's parameters, the same walk bit for bit
+    same = walker_from_scenario(sc, steps=1, realloop={"rate": 1e-3, "plant_parts": str(tmp_path / "same.toml")})
+    assert np.array_equal(same.walker.plant.p, nominal.p)
+    a = same.run()
+    b = walker_from_scenario(sc, steps=1, realloop={"rate": 1e-3}).run()
+    assert np.array_equal(a.q, b.q) and a.status == b.status
+    (tmp_path / "bad.toml").write_text("[robot]\n")
+    with pytest.raises(ConfigError, match="bad.toml"):
+        walker_from_scenario(sc, steps=1, realloop={"plant_parts": str(tmp_path / "bad.toml")})

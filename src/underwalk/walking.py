@@ -83,7 +83,8 @@ def walker_from_scenario(sc, *, steps: int | None = None, slope: float | None = 
         if "realloop" in d or realloop:
             from .hybrid.sampled import realloop_phase
 
-            plant, phase = realloop_phase(d.get("realloop", {}), model, controller, stop, settings, slope, realloop)
+            plant, phase = realloop_phase(d.get("realloop", {}), model, controller, stop, settings, slope, realloop,
+                                          source=src)
         walker = Walker(plant, controller, stop, settings, slope=slope, mu=mu, t_max=float(run["t_max"]),
                         check_stance=bool(wk.get("check_stance", True)), phase=phase)
     except ConfigError:

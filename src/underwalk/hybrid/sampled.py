@@ -50,8 +50,8 @@ from ..errors import ParameterError
 from ..model.dynamics import _vec
 from .phase import PhaseRun, PhaseSimulator, Settings
 
-__all__ = ["SampledPhase", "SampledRun", "perturbed_plant", "realloop_parts", "realloop_phase", "child_seeds", "REALLOOP_KEYS",
-           "REALLOOP_FLAGS", "MIN_PERIOD", "MAX_PERIOD"]
+__all__ = ["SampledPhase", "SampledRun", "perturbed_plant", "realloop_parts", "realloop_phase", "parts_path",
+           "child_seeds", "REALLOOP_KEYS", "REALLOOP_FLAGS", "MIN_PERIOD", "MAX_PERIOD"]
 
 #: the largest sample period accepted [s] (a walking step lasts 0.1-1 s)
 MAX_PERIOD = 0.1
@@ -401,6 +401,13 @@ def _num(what, v, unit):
     V.number(v, what, lo=0.0, lo_open=True, unit=unit)
 
 
+def _check_path(what, v):
+    from ..errors import ConfigError
+
+    if not isinstance(v, str) or not v.strip():
+        raise ConfigError(f"{what} = {v!r}: must be the path of a parts file (a non-empty string)")
+
+
 def _check_plant_error(what, v):
     from .. import _validate as V
 
@@ -426,6 +433,7 @@ REALLOOP_KEYS = {
     "coulomb_velocity": lambda w, v: _num(w, v, "rad/s"),      # of the smoothed Coulomb law
     "plant_error": _check_plant_error,                         # relative tolerance of each link parameter
     "seed": _check_int(0, 2 ** 63 - 1),                        # seeds the plant error and the noise
+    "plant_parts": _check_path,                                # a parts file for the plant (relative: to the scenario)
 }
 
 
@@ -437,16 +445,36 @@ def child_seeds(seed: int | None) -> tuple[int | None, int | None]:
     return int(a.generate_state(1, np.uint64)[0] >> np.uint64(1)), int(b.generate_state(1, np.uint64)[0] >> np.uint64(1))
 
 
-def realloop_parts(table: dict, model):
+def parts_path(value: str, base_dir=None):
+    """The path of ``plant_parts``: absolute, or relative to ``base_dir`` (the scenario file's folder)."""
+    from pathlib import Path
+
+    p = Path(value).expanduser()
+    return p if (p.is_absolute() or base_dir is None) else Path(base_dir) / p
+
+
+def realloop_parts(table: dict, model, base_dir=None):
     """From a checked [realloop] table: ``(plant, sensor, actuator, rate, delay)`` for ``model`` (nominal).
 
-    ``plant`` is ``perturbed_plant(model, plant_error, seed_1)`` (``model`` itself without an error),
-    the sensor's noise has seed_2 (:func:`child_seeds` of ``seed``).
+    ``plant`` is the ``plant_parts`` file's robot (same structure; ``model`` without one), then
+    ``perturbed_plant(plant, plant_error, seed_1)``; the sensor's noise has seed_2 (:func:`child_seeds`
+    of ``seed``).
     """
     t = dict(table)
     s_plant, s_noise = child_seeds(t.get("seed"))
     tol = float(t.get("plant_error", 0.0))
-    plant = perturbed_plant(model, tol, s_plant) if tol > 0 else model
+    plant = model
+    if t.get("plant_parts"):
+        from ..robots.parts import load_parts
+
+        path = parts_path(t["plant_parts"], base_dir)
+        spec = load_parts(path)
+        try:
+            plant = model.with_params(spec.chain_params(), name=f"{model.name} (plant: {path.name})")
+        except ParameterError as exc:
+            raise ParameterError(f"realloop.plant_parts = {str(path)!r}: {exc} (the plant must have the"
+                                 f" controller model's {model.n} links and actuation)") from None
+    plant = perturbed_plant(plant, tol, s_plant) if tol > 0 else plant
     sensor = Sensor(model.n, counts=t.get("counts"), noise_std=t.get("noise_std"), seed=s_noise,
                     estimator=t.get("velocity", "true"), cutoff=float(t.get("cutoff", 50.0)),
                     order=int(t.get("filter_order", 2)))
@@ -463,11 +491,12 @@ REALLOOP_FLAGS = {"rate": "--rate", "delay": "--delay", "counts": "--quantizatio
 
 
 def realloop_phase(table: dict, model, controller, stop, settings: Settings, slope: float,
-                   overrides: dict | None = None):
+                   overrides: dict | None = None, source: str | None = None):
     """The plant (perturbed or nominal) and the :class:`SampledPhase` of a [realloop] table.
 
     ``overrides`` (key -> value, from the command line) are checked with the file's
-    rules, named by their flag, and win over the table.
+    rules, named by their flag, and win over the table. ``source``: the scenario file
+    (a relative ``plant_parts`` is read from its folder).
     """
     from .guards import stop_guards
 
@@ -476,7 +505,10 @@ def realloop_phase(table: dict, model, controller, stop, settings: Settings, slo
             raise ParameterError(f"unknown realloop option {key!r} (allowed: {', '.join(REALLOOP_KEYS)})")
         REALLOOP_KEYS[key](REALLOOP_FLAGS.get(key, key), val)
     table = {**table, **(overrides or {})}
-    plant, sensor, actuator, rate, delay = realloop_parts(table, model)
+    from pathlib import Path
+
+    base_dir = Path(source).parent if source and not str(source).startswith("<") else None
+    plant, sensor, actuator, rate, delay = realloop_parts(table, model, base_dir)
     phase = SampledPhase(plant, controller, stop_guards(plant, stop), settings, slope=slope, rate=rate,
                          delay_samples=delay, sensor=sensor, actuator=actuator)
     phase.table = table

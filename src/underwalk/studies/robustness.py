@@ -160,6 +160,15 @@ def robustness(sc, *, samples: int, steps: int, out, seed: int = 0, realloop: di
             raise ConfigError(str(exc)) from None
     base = {**sc.data.get("realloop", {}), **over}
     base.pop("seed", None)
+    if base.get("plant_parts"):
+        # absolute, so that the worst-case files (in another folder) read the same parts file
+        from pathlib import Path as _P
+
+        from ..hybrid.sampled import parts_path
+
+        src = sc.source
+        base["plant_parts"] = str(parts_path(base["plant_parts"], None if src.startswith("<") else _P(src).parent)
+                                  .resolve())
     base.setdefault("plant_error", DEFAULT_PLANT_ERROR)
     config = {"version": STUDY_VERSION, "scenario": sc.data, "steps": K, "seed": seed, "realloop": base}
     key = hashlib.sha256(json.dumps(to_jsonable(config), sort_keys=True).encode()).hexdigest()

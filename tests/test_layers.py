@@ -24,7 +24,7 @@ LAYERS = [
     {"control"},
     {"hybrid"},
     {"analysis", "export", "sim"},
-    {"embedding"},
+    {"embedding", "design"},
     {"scenario"},
     {"walking"},
     {"studies", "report", "web"},

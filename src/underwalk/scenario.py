@@ -196,6 +196,9 @@ def _check_constraints(cons, src: str) -> None:
         if key == "name":
             _str(f"{src}: {path}", val)
             continue
+        if key == "phase":  # phase weights c of theta = c . q (gait files; default the constraint set's phase)
+            _vec(f"{src}: {path}", val)
+            continue
         if not isinstance(val, dict):
             raise ConfigError(f"{src}: unknown key {path} (a preset name or one table per coordinate)")
         kind = val.get("kind")
@@ -382,7 +385,7 @@ class Scenario:
             funcs = {}
             names = list(model.coords.names)
             for key, spec in cons.items():
-                if key in ("preset", "name"):
+                if key in ("preset", "name", "phase"):
                     continue
                 if key not in names:
                     raise ConfigError(f"{self.source}: constraints.{key}: {model.name} has no coordinate"
@@ -478,7 +481,7 @@ class Scenario:
             else:
                 label = f"{self.name} dq1={dq0[0]:g} gain={gains.k1[0]:g}"
         try:
-            sim = Simulator(model, cset, gains, stop, **run)
+            sim = Simulator(model, cset, gains, stop, phase=d.get("constraints", {}).get("phase"), **run)
         except TypeError as exc:
             raise ConfigError(f"{self.source}: [run]: {exc}") from None
         except ConfigError:
@@ -632,6 +635,10 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         p = Path(name_or_path)
     src = str(p)
     data = _parse_toml(V.read_text_file(p, "scenario file"), src)
+    if isinstance(data, dict) and "gait" in data:  # a gait file (underwalk design): its scenario tables
+        from .design.gaitfile import gait_to_scenario
+
+        data = gait_to_scenario(data, src)
     check_scenario_data(data, src)
     return Scenario(data, src)
 

@@ -74,7 +74,7 @@ def walker_from_scenario(sc, *, steps: int | None = None, slope: float | None = 
         else:
             cset = sc.constraints()
             gains = gains_from(dict(d.get("control", {})), len(cset.indices), gain)
-            controller = VirtualConstraintController(model, cset, gains)
+            controller = VirtualConstraintController(model, cset, gains, phase=d["constraints"].get("phase"))
             if ini.get("project", False):
                 dq0 = project_velocities(cset, q0, dq0)
         settings = Settings(rtol=float(run["rtol"]), atol=float(run["atol"]), max_step=float(run["max_step"]),

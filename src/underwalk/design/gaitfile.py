@@ -1,0 +1,151 @@
+"""Gait files (TOML): a designed gait, readable by people and by ``underwalk walk`` / ``underwalk gait``.
+
+Layout (every table under ``[gait]``)::
+
+    [gait]               format, robot, coordinates, phase (c, theta = c . q), degree, theta_plus,
+                         theta_minus [rad], slope [rad], status, message
+    [gait.bezier]        one list per actuated coordinate: alpha_0 .. alpha_M [rad], in
+                         s = (theta - theta_plus) / (theta_minus - theta_plus)
+    [gait.fixed_point]   q, dq (post-impact state of the periodic orbit, robot coordinates),
+                         dtheta_plus, dtheta_minus [rad/s], map_slope (delta_zero^2)
+    [gait.targets]       speed [m/s], step_length [m] (if set)
+    [gait.limits]        underwalk.design.Limits fields
+    [gait.result]        cost [N^2 m], speed, step_length, period, peak_torque, solve_time_s, iterations
+    [gait.margins]       each constraint's smallest scaled value on the grid (>= 0 holds; equalities -|r|)
+    [gait.dense_margins] the same on a 4x finer grid
+    [gait.walk]          omega [rad/s] (poles of the output dynamics for walking it), steps
+
+:func:`gait_to_scenario` turns the file into scenario tables (Bezier constraints in ``theta``
+with the phase weights, ``[initial]`` the fixed point), which
+:func:`underwalk.scenario.load_scenario` does for any file with a ``[gait]`` table.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from .. import _validate as V
+from ..errors import ConfigError, UnderwalkError
+
+__all__ = ["FORMAT", "gait_data", "write_gait", "gait_to_scenario"]
+
+FORMAT = "underwalk-gait-1"
+_ROBOTS = {"compass-gait": "chain", "four-link-ctu": "thesis"}
+
+
+def gait_data(result, *, omega: float = 40.0, steps: int = 10) -> dict:
+    """The gait file's tables of a :class:`~underwalk.design.DesignResult` (a dict for ``tomli_w``)."""
+    p, o = result.problem, result.orbit
+    names = p.model.coords.names
+    q0, dq0 = result.fixed_point()
+    lim = {k: float(v) for k, v in vars(p.limits).items()}
+    tg = {"speed": p.targets.speed}
+    if p.targets.step_length is not None:
+        tg["step_length"] = p.targets.step_length
+    res = {k: v for k, v in result.summary().items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+    res = {k: float(v) if isinstance(v, float) else int(v) for k, v in res.items() if math.isfinite(v)}
+    return {"gait": {
+        "format": FORMAT, "robot": p.spec.name, "coordinates": p.spec.coordinates, "phase": [float(v) for v in p.c],
+        "degree": p.M, "theta_plus": float(o.theta_plus), "theta_minus": float(o.theta_minus),
+        "slope": float(p.targets.slope), "status": result.status, "message": result.message,
+        "bezier": {names[j]: [float(v) for v in o.A[r]] for r, j in enumerate(p.act)},
+        "fixed_point": {"q": [float(v) for v in q0], "dq": [float(v) for v in dq0],
+                        "dtheta_plus": float(o.dtheta[0]), "dtheta_minus": float(o.dtheta[-1]),
+                        "map_slope": float(o.delta_zero2)},
+        "targets": tg, "limits": lim, "result": res,
+        "margins": {k: float(v) for k, v in result.margins.items()},
+        "dense_margins": {k: float(v) for k, v in result.dense_margins.items()},
+        "walk": {"omega": float(omega), "steps": int(steps)},
+    }}
+
+
+def write_gait(result, path, **kw) -> Path:
+    """Write the gait file of ``result`` to ``path`` atomically (``underwalk.sim.io.atomic_write``)."""
+    import tomli_w
+
+    from ..sim.io import atomic_write
+
+    return atomic_write(path, tomli_w.dumps(gait_data(result, **kw)))
+
+
+def _table(d, key, src):
+    v = d.get(key)
+    if not isinstance(v, dict):
+        raise ConfigError(f"{src}: [gait.{key}] is missing or not a table")
+    return v
+
+
+def gait_to_scenario(data: dict, src: str = "<memory>") -> dict:
+    """Scenario tables of a gait file's content ``data`` (checked; errors name ``src`` and the key).
+
+    The constraints are the file's Bezier polynomials in ``theta`` from ``theta_plus`` to
+    ``theta_minus`` with the phase weights (``[constraints] phase``); ``[initial]`` is the fixed point;
+    the controller places the output poles at ``-omega`` (double); the ground is the design's slope
+    and friction coefficient; the stop rule is the walking one (strike ahead of ``strike_distance``;
+    a straight-legged robot's mid-stance scuff is ignored).
+    """
+    extra = sorted(set(data) - {"gait"})
+    if extra:
+        raise ConfigError(f"{src}: a gait file holds only [gait] tables; found [{extra[0]}]")
+    g = data["gait"]
+    if not isinstance(g, dict):
+        raise ConfigError(f"{src}: gait must be a table")
+    try:
+        fmt = g.get("format")
+        if fmt != FORMAT:
+            raise ConfigError(f"{src}: gait.format = {V.show(fmt)}: this underwalk reads {FORMAT!r}")
+        robot = V.choice(g.get("robot"), f"{src}: gait.robot", tuple(_ROBOTS))
+        coords = g.get("coordinates", _ROBOTS[robot])
+        if coords != _ROBOTS[robot]:
+            raise ConfigError(f"{src}: gait.coordinates = {V.show(coords)}: {robot} gaits use {_ROBOTS[robot]!r}")
+        th_p = V.number(g.get("theta_plus"), f"{src}: gait.theta_plus", unit="rad")
+        th_m = V.number(g.get("theta_minus"), f"{src}: gait.theta_minus", unit="rad")
+        if th_p == th_m:
+            raise ConfigError(f"{src}: gait.theta_plus = gait.theta_minus = {th_p!r}: the step has no length")
+        slope = V.number(g.get("slope", 0.0), f"{src}: gait.slope", lo=-1.5, hi=1.5, unit="rad")
+        bz = _table(g, "bezier", src)
+        fp = _table(g, "fixed_point", src)
+        lim = g.get("limits", {})
+        walk = g.get("walk", {})
+        if not isinstance(lim, dict) or not isinstance(walk, dict):
+            raise ConfigError(f"{src}: gait.limits and gait.walk must be tables")
+        phase = V.vector(g.get("phase"), f"{src}: gait.phase", max_len=64)
+        q = V.vector(fp.get("q"), f"{src}: gait.fixed_point.q", max_len=64)
+        dq = V.vector(fp.get("dq"), f"{src}: gait.fixed_point.dq", max_len=64)
+        degree = V.integer(g.get("degree"), f"{src}: gait.degree", lo=3, hi=12)
+        for name, coef in bz.items():
+            a = V.vector(coef, f"{src}: gait.bezier.{name}", max_len=64)
+            if a.size != degree + 1:
+                raise ConfigError(f"{src}: gait.bezier.{name} has {a.size} coefficients; gait.degree = {degree}"
+                                  f" needs {degree + 1}")
+        mu = V.number(lim.get("mu", math.inf), f"{src}: gait.limits.mu", lo=0.0, lo_open=True) \
+            if "mu" in lim else math.inf
+        d = V.number(lim.get("strike_distance", 0.05), f"{src}: gait.limits.strike_distance", lo=0.0, unit="m")
+        omega = V.number(walk.get("omega", 40.0), f"{src}: gait.walk.omega", lo=0.0, lo_open=True, hi=1e4,
+                         unit="rad/s")
+        steps = V.integer(walk.get("steps", 10), f"{src}: gait.walk.steps", lo=1, hi=1_000_000)
+        period = float(g.get("result", {}).get("period", 1.0)) if isinstance(g.get("result"), dict) else 1.0
+    except ConfigError:
+        raise
+    except UnderwalkError as exc:
+        raise ConfigError(f"{src}: {V.one_line(str(exc))}") from None
+    cons = {"name": f"designed {robot} (gait file)", "phase": [float(v) for v in phase]}
+    for name, coef in bz.items():
+        cons[str(name)] = {"kind": "bezier", "control": [float(v) for v in coef], "q1_start": th_p, "q1_end": th_m}
+    t_max = float(min(10.0, max(1.0, 3.0 * period))) if math.isfinite(period) and period > 0 else 2.0
+    ground = {"slope": slope}
+    if math.isfinite(mu):
+        ground["mu"] = mu
+    return {
+        "scenario": {"name": Path(src).stem, "description": f"designed gait ({g.get('status', '?')}) of {robot}",
+                     "robot": robot, "coordinates": coords, "method": "three-constraints"},
+        "constraints": cons,
+        "initial": {"q": [float(v) for v in q], "dq": [float(v) for v in dq]},
+        "control": {"omega": omega, "zeta": 1.0},
+        "ground": ground,
+        "walk": {"steps": steps},
+        # the orbit's phase grows monotonically by design; q1 itself need not (4-link: theta = q1 + c3 q3)
+        "stop": {"strike_distance": d, "scuff": "ignore", "q1_reverse": False},
+        "run": {"t_max": t_max, "max_step": 0.005, "rtol": 1e-10, "atol": 1e-10},
+    }

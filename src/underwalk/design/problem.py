@@ -1,0 +1,419 @@
+r"""The gait-design problem: impact-invariant Bezier constraints and their periodic orbit on the zero dynamics.
+
+Parameterization (Westervelt, Grizzle, Koditschek, IEEE TAC 48(1), 2003, section V)
+--------------------------------------------------------------------------------------
+Every actuated coordinate follows a Bezier polynomial of degree ``M`` in the
+normalized phase ``s = (theta - theta+) / (theta- - theta+)``, ``theta = c . q``::
+
+    q_a = Phi_a(s) = sum_k A[a, k] C(M, k) s^k (1 - s)^(M - k),   q_u = (theta - c_a . q_a) / c_u.
+
+The decision vector is ``x = (A[:, 2:M+1].ravel(), theta-)``. The end posture
+``q- = q(theta-)`` and velocity direction ``q'(theta-)`` come from the last two
+columns; the relabeled post-impact posture ``q+ = R(q-)`` gives
+``theta+ = c . q+`` and ``A[:, 0] = (q+)_a``; the impact map (Hurmuzlu-Marghitu,
+:func:`underwalk.model.contact.impact`) of the unit pre-impact rate gives
+``dq+ = R(Delta(q-) q'(theta-))``, ``delta = c . dq+`` and
+``A[:, 1] = A[:, 0] + (dq+)_a / delta (theta- - theta+) / M`` (impact
+invariance; :func:`underwalk.analysis.hzd.impact_invariant_bezier` is the same
+construction and the tests check they agree to round-off).
+
+The orbit without simulation
+----------------------------
+The unactuated coordinate is cyclic in the kinetic energy (chain coordinates:
+``q_u`` is the absolute stance angle), so ``sigma = D_u . dq = alpha dtheta``,
+``alpha = D_u . q'``, obeys ``sigma dsigma/dtheta = -alpha gamma``,
+``gamma = G_u`` (WGK 2003, eq. (42)-(46); :mod:`underwalk.analysis.hzd`)::
+
+    zeta(theta) = sigma^2 / 2 = zeta+ - V(theta),   V(theta) = int_{theta+}^{theta} alpha gamma dtheta,
+
+and the restricted Poincare map is ``zeta-_{k+1} = delta_zero^2 zeta-_k - V(theta-)``,
+``delta_zero = delta alpha+ / alpha-``: fixed point
+``zeta-* = -V(theta-) / (1 - delta_zero^2)``, stable iff ``delta_zero^2 < 1``,
+existing iff ``zeta-* > 0`` and ``z(theta) = zeta(theta) / alpha^2 > 0`` on the step.
+Along the orbit ``dtheta = sqrt(2 z)``, ``ddtheta = -(beta dtheta^2 + gamma) / alpha``,
+``dq = q' dtheta``, ``ddq = q'' dtheta^2 + q' ddtheta``, the torques
+``tau = B^-1 (D ddq + C dq + G)`` (actuated rows), the stance ground reaction
+from Newton on the centre of mass (:func:`~underwalk.model.contact.ground_reaction_along`),
+the step time ``T = int dtheta / dtheta_dot`` and the cost
+``J = (1 / L) int |tau|^2 dt`` [N^2 m] (WGK 2003, eq. (73)).
+
+All integrals in ``theta`` are Clenshaw-Curtis on ``N + 1`` Chebyshev points of
+``s`` (cumulative integration by the Chebyshev interpolant; spectral accuracy for
+these analytic integrands), so every quantity is a smooth function of ``x`` and
+finite differences of it are accurate to about ``1e-8`` relative: no adaptive
+integrator inside the optimizer.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.polynomial import chebyshev as npc
+
+from ..errors import ParameterError
+
+__all__ = ["Targets", "Limits", "RobotSpec", "GaitProblem", "Orbit", "chebyshev_nodes"]
+
+
+@dataclass(frozen=True)
+class Targets:
+    """Design targets.
+
+    Attributes
+    ----------
+    speed : float
+        Average forward speed ``L / T`` [m/s], > 0.
+    step_length : float or None
+        Step length ``L`` (swing-foot position along the ground at the strike) [m]; None leaves it free.
+    slope : float
+        Ground slope [rad] (descending in +x).
+    """
+
+    speed: float
+    step_length: float | None = None
+    slope: float = 0.0
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Limits of the design, each a named constraint in every report.
+
+    Attributes
+    ----------
+    max_torque : float
+        Peak |torque| per joint [N m].
+    mu : float
+        Friction coefficient: ``|F_t| <= mu F_n`` in stance and at the impact.
+    clearance : float
+        Swing-foot height above the profile ``clearance * 4 s (1 - s)`` [m] (robots with knees).
+    min_normal : float
+        Normal ground force at least this fraction of the weight during stance (> 0: lift-off margin).
+    knee_limit : float
+        Knee hyperextension allowed [rad]: stance knee ``q3 <= knee_limit``, swing knee ``q4 >= -knee_limit``.
+    max_map_slope, min_map_slope : float
+        The restricted map's slope ``delta_zero^2`` in ``[min, max]`` (inside (0, 1): exponentially stable).
+    min_phase_rate : float
+        ``|dtheta/dt|`` at least this on the orbit [rad/s] (it gets over the top with a margin).
+    min_decoupling : float
+        ``|alpha(theta)|`` at least this fraction of its mean over the step (the decoupling term stays away from 0).
+    strike_distance : float
+        [m] as ``StopRule.strike_distance``: where the swing foot is this far ahead it must be above the ground.
+    """
+
+    max_torque: float = 50.0
+    mu: float = 0.8
+    clearance: float = 0.01
+    min_normal: float = 0.05
+    knee_limit: float = 0.0
+    max_map_slope: float = 0.95
+    min_map_slope: float = 1e-3
+    min_phase_rate: float = 0.2
+    min_decoupling: float = 0.1
+    strike_distance: float = 0.05
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """What the designer needs to know about a robot beyond its model.
+
+    Attributes
+    ----------
+    name : str
+        underwalk robot name (``underwalk.robots.get``).
+    c : tuple of float
+        Default phase weights ``theta = c . q``.
+    knees : tuple of (int, int) or ()
+        ``(coordinate, sign)``: ``sign * q <= knee_limit`` is the no-hyperextension constraint.
+    clearance : bool
+        Whether a clearance profile applies (False for straight legs: a compass gait's swing foot
+        must pass through the ground at mid-stance; only "no strike ahead" is imposed).
+    """
+
+    name: str
+    c: tuple
+    knees: tuple = ()
+    clearance: bool = True
+    coordinates: str = "chain"
+    builder: object = field(default=None, repr=False, compare=False)
+
+
+def chebyshev_nodes(N: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``s_j = (1 - cos(pi j / N)) / 2`` (N+1,), Clenshaw-Curtis weights on [0, 1] and the cumulative matrix.
+
+    Returns ``(s, w, Q)``: ``sum w f ~ int_0^1 f ds`` and ``(Q f)_j ~ int_0^{s_j} f ds`` (exact for
+    polynomials of degree <= N: interpolate in Chebyshev polynomials, integrate, evaluate).
+    """
+    j = np.arange(N + 1)
+    x = -np.cos(np.pi * j / N)                # ascending in [-1, 1]
+    s = 0.5 * (1.0 + x)
+    V = npc.chebvander(x, N)                  # (N+1, N+1): values of T_k at the nodes
+    Vinv = np.linalg.inv(V)
+    Q = np.empty((N + 1, N + 1))
+    for k in range(N + 1):
+        ck = np.zeros(N + 1)
+        ck[k] = 1.0
+        Q[:, k] = npc.chebval(x, npc.chebint(ck, lbnd=-1.0)) * 0.5   # ds = dx / 2
+    Q = Q @ Vinv
+    w = Q[-1].copy()
+    return s, w, Q
+
+
+def _bernstein(s: np.ndarray, M: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Bernstein basis and its first two s-derivatives at ``s`` (len(s), M+1)."""
+    def basis(m):
+        if m < 0:
+            return np.zeros((s.size, 0))
+        return np.stack([math.comb(m, k) * s ** k * (1 - s) ** (m - k) for k in range(m + 1)], axis=1)
+    B0 = basis(M)
+    D1 = np.zeros((M, M + 1))                 # forward differences: dPhi/ds = M sum (a_{k+1} - a_k) b_{k,M-1}
+    for k in range(M):
+        D1[k, k], D1[k, k + 1] = -M, M
+    B1 = basis(M - 1) @ D1
+    if M >= 2:
+        D2 = np.zeros((M - 1, M))
+        for k in range(M - 1):
+            D2[k, k], D2[k, k + 1] = -(M - 1), M - 1
+        B2 = basis(M - 2) @ D2 @ D1
+    else:
+        B2 = np.zeros_like(B0)
+    return B0, B1, B2
+
+
+@dataclass(eq=False)
+class Orbit:
+    """The periodic orbit of one design vector, on a grid of ``s`` (arrays are (N+1,) or (n, N+1)).
+
+    ``ok`` is False when the orbit does not exist (no positive fixed point; then the rates are NaN).
+    ``constraints`` maps each constraint name to its values (``>= 0`` holds; equalities ``== 0``).
+    """
+
+    A: np.ndarray
+    theta_plus: float
+    theta_minus: float
+    delta: float
+    delta_zero2: float
+    zeta_star: float
+    s: np.ndarray
+    theta: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+    dtheta: np.ndarray
+    alpha: np.ndarray
+    V: np.ndarray
+    tau: np.ndarray
+    force: np.ndarray
+    foot: np.ndarray
+    height: np.ndarray
+    impulse: np.ndarray
+    lift_off: np.ndarray
+    q_plus: np.ndarray
+    dq_plus: np.ndarray
+    step_length: float
+    period: float
+    speed: float
+    cost: float
+    ok: bool
+    constraints: dict
+    equalities: dict
+
+
+class GaitProblem:
+    """Evaluation of a design vector: the orbit, the cost and the named constraints.
+
+    Parameters
+    ----------
+    model : Model
+        The walker (one unactuated coordinate, cyclic in the kinetic energy).
+    spec : RobotSpec
+    targets : Targets
+    limits : Limits
+    degree : int
+        Bezier degree ``M`` (3..12).
+    c : array_like (n,), optional
+        Phase weights (default ``spec.c``).
+    nodes : int
+        Chebyshev intervals ``N`` of the grid (8..2000).
+    """
+
+    def __init__(self, model, spec: RobotSpec, targets: Targets, limits: Limits, degree: int = 5, c=None,
+                 nodes: int = 32):
+        if isinstance(degree, bool) or not isinstance(degree, int) or not 3 <= degree <= 12:
+            raise ParameterError(f"degree = {degree!r}: an int in 3..12 (--degree)")
+        if isinstance(nodes, bool) or not isinstance(nodes, int) or not 8 <= nodes <= 2000:
+            raise ParameterError(f"nodes = {nodes!r}: an int in 8..2000")
+        self.model, self.spec, self.targets, self.limits, self.M = model, spec, targets, limits, degree
+        n = model.n
+        self.act = list(model.actuated_indices)
+        rest = [i for i in range(n) if i not in self.act]
+        if len(rest) != 1:
+            raise ParameterError(f"{model.name}: {len(rest)} unactuated coordinates; the designer needs one")
+        self.u = rest[0]
+        c = np.array(spec.c if c is None else c, dtype=float).reshape(-1)
+        if c.shape != (n,) or not np.all(np.isfinite(c)) or c[self.u] == 0:
+            raise ParameterError(f"phase weights c = {c.tolist()}: {n} finite weights, nonzero on coordinate {self.u}")
+        self.c = c
+        self.k = len(self.act)
+        self.N = nodes
+        self.s, self.w, self.Q = chebyshev_nodes(nodes)
+        self.B0, self.B1, self.B2 = _bernstein(self.s, degree)
+        self.Bact = np.asarray(model.input_matrix(), dtype=float)[self.act]
+        p = model.p
+        self.weight = float(np.sum(p[n:2 * n]) * p[4 * n])
+        self.nx = self.k * (degree - 1) + 1
+
+    # ------------------------------------------------------------------ parameterization
+
+    def unpack(self, x) -> tuple[np.ndarray, float]:
+        """``(A_free (k, M-1), theta-)`` of a design vector."""
+        x = np.asarray(x, dtype=float)
+        return x[:-1].reshape(self.k, self.M - 1), float(x[-1])
+
+    def pack(self, A, theta_minus: float) -> np.ndarray:
+        """Design vector from the full coefficients ``A`` (k, M+1) (columns 0, 1 are dropped)."""
+        return np.r_[np.asarray(A, float)[:, 2:].ravel(), float(theta_minus)]
+
+    def complete(self, x):
+        """Full coefficients ``A`` (k, M+1) with the impact-invariant columns 0, 1, and the impact data.
+
+        Returns ``(A, theta+, theta-, q-, d1-, q+, dq+ per unit rate, delta, ImpactResult)``.
+        """
+        from ..model.contact import impact, relabel
+
+        Af, th_m = self.unpack(x)
+        m, c, act, u, M = self.model, self.c, self.act, self.u, self.M
+        n = m.n
+        A = np.empty((self.k, M + 1))
+        A[:, 2:] = Af
+        q_m = np.empty(n)
+        q_m[act] = A[:, M]
+        q_m[u] = (th_m - c[act] @ A[:, M]) / c[u]
+        q_p = relabel(m, q_m)
+        th_p = float(c @ q_p)
+        if th_p == th_m:
+            raise ParameterError(f"theta+ = theta- = {th_m!r}: the step has no length in theta")
+        d1 = np.empty(n)
+        d1[act] = M * (A[:, M] - A[:, M - 1]) / (th_m - th_p)
+        d1[u] = (1.0 - c[act] @ d1[act]) / c[u]
+        res = impact(m, q_m, d1, slope=self.targets.slope)
+        _, dq_p = relabel(m, q_m, res.dq)
+        delta = float(c @ dq_p)
+        A[:, 0] = q_p[act]
+        A[:, 1] = A[:, 0] + (dq_p[act] / delta if delta != 0 else 0.0) * (th_m - th_p) / M
+        return A, th_p, th_m, q_m, d1, q_p, dq_p, delta, res
+
+    # ------------------------------------------------------------------ the orbit
+
+    def orbit(self, x, B=None) -> Orbit:
+        """The periodic orbit of ``x`` and every named constraint on the grid (see the module docstring)."""
+        from ..model.contact import ground_reaction_along
+
+        m, c, act, u, lim, tg = self.model, self.c, self.act, self.u, self.limits, self.targets
+        B0, B1, B2 = (self.B0, self.B1, self.B2) if B is None else B[:3]
+        s, w, Q = (self.s, self.w, self.Q) if B is None else B[3:6]
+        A, th_p, th_m, q_m, d1_m, q_p, dq_p, delta, res = self.complete(x)
+        n = m.n
+        Dth = th_m - th_p
+        theta = th_p + s * Dth
+        P = A @ B0.T                               # (k, N+1)
+        P1 = A @ B1.T / Dth
+        P2 = A @ B2.T / Dth ** 2
+        q = np.empty((n, s.size))
+        q1 = np.empty_like(q)
+        q2 = np.empty_like(q)
+        q[act], q1[act], q2[act] = P, P1, P2
+        ca = c[act]
+        q[u] = (theta - ca @ P) / c[u]
+        q1[u] = (1.0 - ca @ P1) / c[u]
+        q2[u] = -(ca @ P2) / c[u]
+        alpha = np.empty(s.size)
+        beta = np.empty(s.size)
+        gamma = np.empty(s.size)
+        Ds = []
+        kern, par = m.kernels, np.ascontiguousarray(m.p)    # the compiled kernels, called without re-checking
+        qT, q1T = np.ascontiguousarray(q.T), np.ascontiguousarray(q1.T)
+        for j in range(s.size):
+            D = kern.mass_matrix(qT[j], par)
+            Gu = float(kern.gravity_vector(qT[j], par)[u])
+            Ds.append(D)
+            alpha[j] = D[u] @ q1T[j]
+            beta[j] = D[u] @ q2[:, j] + float(kern.bias(qT[j], q1T[j], par)[u]) - Gu
+            gamma[j] = Gu
+        V = Dth * (Q @ (alpha * gamma))            # V(theta) = int_{theta+}^{theta} alpha gamma dtheta
+        a_p, a_m = alpha[0], alpha[-1]
+        dz2 = (delta * a_p / a_m) ** 2             # delta_zero^2, the restricted map's slope
+        zeta_star = -V[-1] / (1.0 - dz2) if dz2 != 1.0 else -math.inf
+        zeta = dz2 * zeta_star - V                 # zeta+ = delta_zero^2 zeta-*
+        z = zeta / alpha ** 2
+        ok = bool(zeta_star > 0 and np.all(z > 0))
+        sgn = 1.0 if Dth > 0 else -1.0
+        zz = np.maximum(z, 1e-12)
+        dth = sgn * np.sqrt(2.0 * zz)
+        ddth = -(beta * dth ** 2 + gamma) / alpha
+        dq = q1 * dth
+        ddq = q2 * dth ** 2 + q1 * ddth
+        gen = np.empty((n, s.size))
+        dqT = np.ascontiguousarray(dq.T)
+        for j in range(s.size):
+            gen[:, j] = Ds[j] @ ddq[:, j] + kern.bias(qT[j], dqT[j], par)
+        tau = np.linalg.solve(self.Bact, gen[act]) if self.Bact.shape[0] == self.Bact.shape[1] \
+            else np.linalg.lstsq(self.Bact, gen[act], rcond=None)[0]
+        force = ground_reaction_along(m, q, dq, ddq, tg.slope)
+        cg, sg = math.cos(tg.slope), math.sin(tg.slope)
+        foot = np.array([kern.foot_position(qT[j], par) for j in range(s.size)]).T
+        ahead = foot[0] * cg - foot[1] * sg
+        height = foot[1] * cg + foot[0] * sg
+        dtds = np.abs(Dth) / np.sqrt(2.0 * zz)     # dt/ds
+        T = float(w @ dtds)
+        L = float(ahead[-1])
+        speed = L / T if T > 0 else 0.0
+        cost = float(w @ (np.sum(tau ** 2, axis=0) * dtds)) / L if L > 0 else math.inf
+        rate_m = dth[-1]
+        imp = res.impulse * rate_m                 # impulse and lift-off scale with the pre-impact rate
+        lift = res.lift_off_velocity_ground * rate_m
+        W = self.weight
+        Fn, Ft = force[1], force[0]
+        cons = {}
+        cons["fixed_point"] = np.array([zeta_star / max(abs(a_m) ** 2, 1e-12)])
+        cons["map_slope_min"] = np.array([dz2 - lim.min_map_slope])
+        cons["map_slope_max"] = np.array([lim.max_map_slope - dz2])
+        cons["phase_rate"] = (z - 0.5 * lim.min_phase_rate ** 2) / max(0.5 * lim.min_phase_rate ** 2, 1e-6)
+        am = np.mean(np.abs(alpha))
+        cons["decoupling"] = np.sign(a_p) * alpha / am - lim.min_decoupling
+        cons["torque"] = np.concatenate([(lim.max_torque - tau).ravel(), (lim.max_torque + tau).ravel()]) \
+            / lim.max_torque
+        cons["normal_force"] = Fn / W - lim.min_normal
+        cons["friction"] = np.concatenate([lim.mu * Fn - Ft, lim.mu * Fn + Ft]) / W
+        # linear in the pre-impact rate: their signs are judged per unit rate (defined even where no orbit exists)
+        imp1 = res.impulse * sgn
+        cons["impact_normal"] = np.array([imp1[1]]) / (W * 0.01)
+        cons["impact_friction"] = np.array([lim.mu * imp1[1] - imp1[0], lim.mu * imp1[1] + imp1[0]]) / (W * 0.01)
+        cons["lift_off"] = np.array([res.lift_off_velocity_ground[1] * sgn]) / 0.1
+        fv1 = m.foot_velocity(q_m, d1_m * sgn)
+        cons["strike_descending"] = np.array([-(fv1[1] * cg + fv1[0] * sg)]) / 0.1
+        inner = slice(1, s.size - 1)
+        if self.spec.clearance:
+            prof = lim.clearance * 4.0 * s * (1.0 - s)
+            cons["clearance"] = (height[inner] - prof[inner]) / 0.01
+        else:
+            # straight legs: the foot must be above the ground wherever it is ahead of the strike distance
+            # (C1 gate: (d - ahead)_+^2 / 0.001 lifts the constraint where the foot is behind)
+            gate = np.maximum(lim.strike_distance - ahead[inner], 0.0) ** 2 / 1e-3
+            cons["no_early_strike"] = (height[inner] + gate) / 0.01
+        for j, sign in self.spec.knees:
+            # on the Bezier coefficients: the curve lies in their convex hull, so this holds for every s
+            cons[f"knee_{m.coords.names[j]}"] = (lim.knee_limit - sign * A[act.index(j)]) / 0.05
+        if tg.step_length is None:
+            cons["step_length_min"] = np.array([(L - 2 * lim.strike_distance) / 0.1])
+        eqs = {"strike": np.array([height[-1] / 0.01]), "speed": np.array([(speed - tg.speed) / 0.05])}
+        if tg.step_length is not None:
+            eqs["step_length"] = np.array([(L - tg.step_length) / 0.05])
+        return Orbit(A, th_p, th_m, delta, float(dz2), float(zeta_star), s, theta, q, dq, ddq, dth, alpha, V, tau,
+                     force, foot, height, imp, lift, q_p, dq_p * rate_m, L, T, speed, cost, ok, cons, eqs)
+
+    def dense(self, nodes: int) -> tuple:
+        """Bases for :meth:`orbit` on a finer Chebyshev grid (``orbit(x, problem.dense(257))``)."""
+        s, w, Q = chebyshev_nodes(nodes)
+        return _bernstein(s, self.M) + (s, w, Q)

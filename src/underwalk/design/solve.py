@@ -1,0 +1,384 @@
+"""The gait designer: SLSQP on the impact-invariant Bezier coefficients, multiple starts, a named verdict.
+
+:func:`design_gait` builds a :class:`~underwalk.design.problem.GaitProblem`, runs
+``scipy.optimize.minimize(method="SLSQP")`` from a deterministic start (the
+robot's reference posture) and from seeded perturbations of it, each bounded in
+iterations, and returns a :class:`DesignResult`. Derivatives are forward finite
+differences of the smooth zero-dynamics formulation (one pass of ``nx + 1`` orbit
+evaluations gives the gradients of the cost and of every constraint), never of a
+simulation. A design is ``optimal`` (SLSQP converged, every constraint holds on
+the optimization grid and on a 4x finer one), ``feasible`` (constraints hold, the
+optimizer stopped on its iteration bound) or ``infeasible`` with the name of the
+blocking constraint (the largest violation at the least-violating point found).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ParameterError
+from .problem import GaitProblem, Limits, RobotSpec, Targets
+
+__all__ = ["DesignResult", "design_gait", "robot_spec", "ROBOTS", "FEAS_TOL"]
+
+#: constraint values are scaled to O(1); a violation below this counts as satisfied (SLSQP's accuracy 1e-9)
+FEAS_TOL = 1e-6
+
+#: the optimizer asks every scaled inequality for this much more on its grid, so that it still holds between the
+#: grid points (checked on a 4x finer grid: the orbit's quantities are smooth, their variation between Chebyshev
+#: nodes is far below this)
+GRID_MARGIN = 2e-3
+
+#: robots the designer knows (RABBIT and the three-link walker are not in underwalk.robots yet)
+ROBOTS = ("compass-gait", "four-link-ctu")
+
+
+def robot_spec(name: str):
+    """``(model, RobotSpec, (A0 (k, M0+1) reference coefficients as a function of M, theta-))`` of a robot."""
+    from .. import robots
+
+    if name == "compass-gait":
+        model = robots.compass_gait()
+        return model, RobotSpec("compass-gait", (1.0, 0.0), knees=(), clearance=False, coordinates="chain")
+    if name == "four-link-ctu":
+        model = robots.four_link_ctu()
+        l1, l2 = model.params.links[0].length, model.params.links[1].length
+        # theta = q1 + l2/(l1+l2) q3: the stance-foot-to-hip angle to first order in the knee angle
+        # (exact for l1 = l2); stance knee q3 <= limit, swing knee -q4 <= limit (no hyperextension)
+        return model, RobotSpec("four-link-ctu", (1.0, 0.0, l2 / (l1 + l2), 0.0), knees=((2, 1), (3, -1)),
+                                clearance=True, coordinates="thesis")
+    raise ParameterError(f"robot {name!r}: the designer knows {', '.join(ROBOTS)} (RABBIT and the three-link walker"
+                         " are not in underwalk.robots yet)")
+
+
+def _fit(s, Y, M):
+    """Least-squares Bezier coefficients (k, M+1) of the samples ``Y`` (k, len(s)) at ``s``."""
+    B = np.stack([math.comb(M, j) * s ** j * (1 - s) ** (M - j) for j in range(M + 1)], axis=1)
+    return np.linalg.lstsq(B, Y.T, rcond=None)[0].T
+
+
+def initial_guess(problem: GaitProblem) -> np.ndarray:
+    """The deterministic start: the robot's reference posture as Bezier coefficients of degree ``M``.
+
+    compass gait: the symmetric step of the target length (stance angle ``theta-`` = asin(L / 2l)), the swing
+    leg moving linearly between the mirrored postures. CTU 4-link: the thesis's Lagrange constraints
+    (4.31), (4.32), (4.30) from the posture (4.27), sampled in ``q1`` and refitted in ``s`` of ``theta = c . q``.
+    """
+    M, spec, m = problem.M, problem.spec, problem.model
+    L = problem.targets.step_length
+    if spec.name == "compass-gait":
+        leg = m.params.links[0].length
+        thm = math.asin(min(0.9, (0.5 if L is None else L) / (2 * leg)))
+        A = np.linspace(math.pi + 2 * thm, math.pi - 2 * thm, M + 1)[None, :]
+        return problem.pack(A, thm)
+    from ..constraints import preset
+
+    cs = preset("lagrange4")
+    q1 = np.linspace(-0.1213, 0.3390, 60)
+    Y = np.array([cs.evaluate(v)[0] for v in q1]).T           # (3, 60): q2, q3, q4
+    c = problem.c
+    theta = c[0] * q1 + c[problem.act] @ Y
+    s = (theta - theta[0]) / (theta[-1] - theta[0])
+    return problem.pack(_fit(s, Y, M), float(theta[-1]))
+
+
+@dataclass(eq=False)
+class DesignResult:
+    """Outcome of :func:`design_gait`.
+
+    Attributes
+    ----------
+    status : str
+        ``optimal``, ``feasible`` or ``infeasible``.
+    message : str
+    blocking : str or None
+        The constraint that blocks an infeasible design (largest scaled violation).
+    problem : GaitProblem
+    x : ndarray (nx,)
+        Design vector (the best found).
+    orbit : Orbit
+        On the optimization grid.
+    dense_margins : dict
+        Each constraint's minimum scaled value on a 4x finer grid (>= 0 holds).
+    margins : dict
+        Each constraint's minimum scaled value on the grid; equalities as ``-|residual|``.
+    solve_time_s : float
+    iterations : int
+        SLSQP iterations summed over the starts.
+    starts : list of dict
+        Per start: status, iterations, cost, max violation.
+    """
+
+    status: str
+    message: str
+    blocking: str | None
+    problem: GaitProblem
+    x: np.ndarray
+    orbit: object
+    margins: dict
+    dense_margins: dict
+    solve_time_s: float
+    iterations: int
+    starts: list = field(default_factory=list)
+
+    @property
+    def feasible(self) -> bool:
+        return self.status in ("optimal", "feasible")
+
+    def constraint_set(self):
+        """The designed constraints as a ConstraintSet (built by analysis.hzd.impact_invariant_bezier)."""
+        from ..analysis.hzd import impact_invariant_bezier
+
+        o = self.orbit
+        return impact_invariant_bezier(self.problem.model, o.A, o.theta_minus, self.problem.c,
+                                       slope=self.problem.targets.slope, name=f"designed {self.problem.spec.name}")
+
+    def restricted_map(self, n_grid: int = 801):
+        """The restricted Poincare map of the design, by analysis.hzd.restricted_map (solve_ivp, rtol 1e-11)."""
+        from ..analysis.hzd import restricted_map
+
+        p = self.problem
+        return restricted_map(p.model, self.constraint_set(), p.c, theta_minus=self.orbit.theta_minus,
+                              slope=p.targets.slope, n_grid=n_grid, strike_distance=p.limits.strike_distance)
+
+    def fixed_point(self) -> tuple[np.ndarray, np.ndarray]:
+        """Post-impact state ``(q+, dq+)`` of the periodic orbit (robot coordinates)."""
+        o = self.orbit
+        return o.q[:, 0].copy(), o.dq[:, 0].copy()
+
+    def summary(self) -> dict:
+        o = self.orbit
+        return {"status": self.status, "message": self.message, "blocking": self.blocking,
+                "robot": self.problem.spec.name, "cost": float(o.cost), "speed": float(o.speed),
+                "step_length": float(o.step_length), "period": float(o.period), "map_slope": float(o.delta_zero2),
+                "peak_torque": float(np.max(np.abs(o.tau))), "margins": {k: float(v) for k, v in self.margins.items()},
+                "dense_margins": {k: float(v) for k, v in self.dense_margins.items()},
+                "solve_time_s": self.solve_time_s, "iterations": self.iterations}
+
+
+def _margins(orbit) -> dict:
+    d = {k: float(np.min(v)) for k, v in orbit.constraints.items()}
+    d.update({k: -float(np.max(np.abs(v))) for k, v in orbit.equalities.items()})
+    return d
+
+
+class _Evaluator:
+    """Orbit evaluations with the last point and its finite-difference Jacobians cached."""
+
+    def __init__(self, problem: GaitProblem, cost_scale: float):
+        self.p, self.cs = problem, cost_scale
+        self._x = self._v = self._jx = self._jac = None
+        self.evals = 0
+
+    def values(self, x):
+        x = np.asarray(x, float)
+        if self._x is None or not np.array_equal(x, self._x):
+            try:
+                o = self.p.orbit(x)
+                f = o.cost / self.cs if math.isfinite(o.cost) and o.ok else 1e3
+                g = np.concatenate([v.ravel() for v in o.constraints.values()]) - GRID_MARGIN
+                h = np.concatenate([v.ravel() for v in o.equalities.values()])
+                if not (np.all(np.isfinite(g)) and np.all(np.isfinite(h))):
+                    raise FloatingPointError
+            except (FloatingPointError, np.linalg.LinAlgError, ParameterError, ValueError):
+                f, g, h = 1e3, np.full(self._ng(), -1e3), np.full(self._nh(), 1e3)
+            self._x, self._v = x.copy(), (f, g, h)
+            self.evals += 1
+        return self._v
+
+    def _ng(self):
+        return self._shape[0]
+
+    def _nh(self):
+        return self._shape[1]
+
+    def jac(self, x):
+        x = np.asarray(x, float)
+        if self._jx is None or not np.array_equal(x, self._jx):
+            f0, g0, h0 = (np.copy(v) if isinstance(v, np.ndarray) else v for v in self.values(x))
+            n = x.size
+            Jf, Jg, Jh = np.empty(n), np.empty((g0.size, n)), np.empty((h0.size, n))
+            for i in range(n):
+                hstep = 1e-7 * max(1.0, abs(x[i]))
+                xp = x.copy()
+                xp[i] += hstep
+                f, g, h = self.values(xp)
+                Jf[i], Jg[:, i], Jh[:, i] = (f - f0) / hstep, (g - g0) / hstep, (h - h0) / hstep
+            self.values(x)
+            self._jx, self._jac = x.copy(), (Jf, Jg, Jh)
+        return self._jac
+
+
+def _violation(o) -> tuple[float, str | None]:
+    worst, name = 0.0, None
+    for k, v in o.constraints.items():
+        if -float(np.min(v)) > worst:
+            worst, name = -float(np.min(v)), k
+    for k, v in o.equalities.items():
+        if float(np.max(np.abs(v))) > worst:
+            worst, name = float(np.max(np.abs(v))), k
+    return worst, name
+
+
+def _restore(ev: _Evaluator, x0, bounds, max_iter: int):
+    """Phase 1: least squares of the violations ``(min(g, 0), h)`` from an infeasible start (bounded).
+
+    SLSQP from a start whose orbit does not exist stalls easily; the smooth least-squares problem
+    (trust-region reflective, the same finite-difference Jacobians) brings the start to (or near) the
+    feasible set first. Returns ``(x, iterations)``.
+    """
+    from scipy.optimize import least_squares
+
+    lo, hi = np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
+
+    def res(x):
+        _, g, h = ev.values(x)
+        return np.r_[np.minimum(g, 0.0), h]
+
+    def jac(x):
+        _, g, h = ev.values(x)
+        _, Jg, Jh = ev.jac(x)
+        return np.vstack([Jg * (g < 0)[:, None], Jh])
+
+    x0 = np.clip(x0, lo, hi)
+    with np.errstate(all="ignore"):
+        r = least_squares(res, x0, jac=jac, bounds=(lo, hi), method="trf", max_nfev=max_iter, xtol=1e-12,
+                          ftol=1e-12, gtol=1e-12)
+    return r.x, int(r.nfev)
+
+
+def design_gait(robot: str = "compass-gait", *, speed: float, step_length: float | None = None,
+                limits: Limits | None = None, degree: int = 5, slope: float = 0.0, c=None, starts: int = 3,
+                max_iter: int = 150, nodes: int = 32, seed: int = 0, progress: bool | None = None,
+                x0=None) -> DesignResult:
+    """Design a periodic gait: minimize ``J = (1/L) int |tau|^2 dt`` over impact-invariant Bezier constraints.
+
+    Parameters
+    ----------
+    robot : str
+        ``compass-gait`` or ``four-link-ctu`` (:data:`ROBOTS`).
+    speed : float
+        Target average speed [m/s] (> 0).
+    step_length : float, optional
+        Target step length [m]; free if omitted.
+    limits : Limits, optional
+        Torque, friction, clearance, knee, map-slope, phase-rate and decoupling limits.
+    degree : int
+        Bezier degree ``M``.
+    slope : float
+        Ground slope [rad].
+    c : array_like, optional
+        Phase weights (default: the stance foot-to-hip angle of the robot).
+    starts : int
+        Number of starts (1..20): the reference start, then seeded perturbations of it.
+    max_iter : int
+        SLSQP iterations per start (1..2000).
+    nodes : int
+        Chebyshev intervals of the optimization grid.
+    seed : int
+        Seed of the perturbed starts.
+    progress : bool, optional
+        One stderr line per iteration (default: when stderr is a terminal).
+    x0 : array_like, optional
+        A start of your own (a previous design's ``x``); replaces the reference start.
+
+    Returns
+    -------
+    DesignResult
+    """
+    from scipy.optimize import minimize
+
+    from .. import _validate as V
+
+    V.number(speed, "speed", lo=0.0, lo_open=True, hi=10.0, unit="m/s")
+    if step_length is not None:
+        V.number(step_length, "step_length", lo=0.0, lo_open=True, hi=3.0, unit="m")
+    V.number(slope, "slope", lo=-0.5, hi=0.5, unit="rad")
+    starts = V.integer(starts, "starts", lo=1, hi=20)
+    max_iter = V.integer(max_iter, "max_iter", lo=1, hi=2000)
+    limits = limits or Limits()
+    for key in ("max_torque", "mu", "min_phase_rate"):
+        V.number(getattr(limits, key), key, lo=0.0, lo_open=True)
+    V.number(limits.clearance, "clearance", lo=0.0, hi=1.0, unit="m")
+    if not 0.0 <= limits.min_map_slope < limits.max_map_slope <= 1.0:
+        raise ParameterError(f"map slope bounds [{limits.min_map_slope}, {limits.max_map_slope}]: need 0 <= min < max <= 1")
+    model, spec = robot_spec(robot)
+    problem = GaitProblem(model, spec, Targets(float(speed), None if step_length is None else float(step_length),
+                                               float(slope)), limits, degree=degree, c=c, nodes=nodes)
+    if progress is None:
+        progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
+    base = initial_guess(problem) if x0 is None else np.asarray(x0, dtype=float).reshape(-1)
+    if base.size != problem.nx:
+        raise ParameterError(f"x0 has {base.size} entries; this problem has {problem.nx}")
+    bounds = [(a, b) for a, b in zip(np.r_[base[:-1] - 1.5, 0.02], np.r_[base[:-1] + 1.5, 1.2])]
+    o0 = problem.orbit(base)
+    cost_scale = max(1.0, (problem.weight * 0.1) ** 2)
+    if o0.ok and math.isfinite(o0.cost) and o0.cost > 0:
+        cost_scale = o0.cost
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    best = None            # (rank, x)
+    records, total_iter = [], 0
+    for k in range(starts):
+        xs = base.copy()
+        if k > 0:
+            xs[:-1] += rng.normal(0.0, 0.08, xs.size - 1)
+            xs[-1] *= float(rng.uniform(0.85, 1.15))
+        ev = _Evaluator(problem, cost_scale)
+        f0, g0, h0 = ev.values(xs)
+        ev._shape = (g0.size, h0.size)
+        it = [0]
+
+        def cb(xk, k=k, ev=ev, it=it):
+            it[0] += 1
+            if progress:
+                f, g, h = ev.values(xk)
+                viol = max(float(np.max(-g, initial=0.0)), float(np.max(np.abs(h), initial=0.0)))
+                print(f"design {robot}: start {k + 1}/{starts} iteration {it[0]}: cost {f * cost_scale:.6g} N^2 m,"
+                      f" max violation {viol:.3g}", file=sys.stderr, flush=True)
+
+        if max(float(np.max(-g0, initial=0.0)), float(np.max(np.abs(h0), initial=0.0))) > FEAS_TOL:
+            xs, n1 = _restore(ev, xs, bounds, max_iter)
+            total_iter += n1
+        cons = [{"type": "ineq", "fun": lambda x, ev=ev: ev.values(x)[1], "jac": lambda x, ev=ev: ev.jac(x)[1]},
+                {"type": "eq", "fun": lambda x, ev=ev: ev.values(x)[2], "jac": lambda x, ev=ev: ev.jac(x)[2]}]
+        with np.errstate(all="ignore"):
+            r = minimize(lambda x, ev=ev: ev.values(x)[0], xs, jac=lambda x, ev=ev: ev.jac(x)[0], method="SLSQP",
+                         bounds=bounds, constraints=cons, callback=cb,
+                         options={"maxiter": max_iter, "ftol": 1e-9})
+        total_iter += int(r.nit)
+        o = problem.orbit(r.x)
+        viol, name = _violation(o)
+        ok = viol <= FEAS_TOL and o.ok
+        records.append({"start": k + 1, "success": bool(r.success), "message": str(r.message), "iterations": int(r.nit),
+                        "cost": float(o.cost), "max_violation": viol, "worst": name})
+        rank = (0 if ok else 1, o.cost if ok else viol)
+        if best is None or rank < best[0]:
+            best = (rank, r.x.copy(), bool(r.success), o)
+    elapsed = time.perf_counter() - t0
+    _, x, success, o = best
+    margins = _margins(o)
+    od = problem.orbit(x, problem.dense(4 * problem.N))
+    dense = _margins(od)
+    viol, name = _violation(o)
+    dviol, dname = _violation(od)
+    if viol <= FEAS_TOL and o.ok and dviol <= FEAS_TOL and od.ok:
+        status = "optimal" if success else "feasible"
+        blocking = None
+        msg = (f"{status}: J = {o.cost:.6g} N^2 m at {o.speed:.4g} m/s, step {o.step_length:.4g} m, period"
+               f" {o.period:.4g} s, map slope {o.delta_zero2:.4g}")
+    else:
+        status = "infeasible"
+        blocking = name if viol > FEAS_TOL or o.ok else "fixed_point"
+        if viol <= FEAS_TOL and o.ok:
+            blocking = dname or "fixed_point"
+        msg = (f"infeasible: no start of {starts} found a gait; the blocking constraint is {blocking!r}"
+               f" (scaled violation {max(viol, dviol):.3g} at the least-violating design)")
+        if blocking == "torque":
+            msg += f": peak torque {np.max(np.abs(o.tau)):.4g} N m needed, limit {problem.limits.max_torque:.4g} N m"
+    return DesignResult(status, msg, blocking, problem, x, o, margins, dense, elapsed, total_iter, records)

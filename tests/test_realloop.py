@@ -458,3 +458,16 @@ def test_plant_from_a_second_parts_file(tmp_path):
     (tmp_path / "bad.toml").write_text("[robot]\n")
     with pytest.raises(ConfigError, match="bad.toml"):
         walker_from_scenario(sc, steps=1, realloop={"plant_parts": str(tmp_path / "bad.toml")})
+
+
+def test_embedding_tolerance_rows():
+    from underwalk.hybrid.status import STATUSES
+    from underwalk.studies.embedding import embedding_tolerance
+
+    rows = embedding_tolerance((0.0, 0.02), seeds=2)
+    # the nominal plant: the embedding's step strikes in both loops (the sampled one at 1 ms)
+    assert rows[0]["continuous"] == rows[0]["sampled"] == 1.0
+    assert [r["tol"] for r in rows] == [0.0, 0.02]
+    for r in rows:
+        assert len(r["statuses"]) == 2 and all(s in STATUSES for pair in r["statuses"] for s in pair)
+        assert r["continuous"] == sum(c == "foot_strike" for c, _ in r["statuses"]) / 2

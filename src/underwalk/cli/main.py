@@ -26,6 +26,7 @@ COMMANDS: list[str] = [
     "gait",
     "export",
     "tune",
+    "design",
 ]
 
 

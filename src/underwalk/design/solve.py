@@ -170,8 +170,8 @@ def _margins(orbit) -> dict:
 class _Evaluator:
     """Orbit evaluations with the last point and its finite-difference Jacobians cached."""
 
-    def __init__(self, problem: GaitProblem, cost_scale: float):
-        self.p, self.cs = problem, cost_scale
+    def __init__(self, problem: GaitProblem, cost_scale: float, drop=()):
+        self.p, self.cs, self.drop = problem, cost_scale, frozenset(drop)
         self._x = self._v = self._jx = self._jac = None
         self.evals = 0
 
@@ -181,8 +181,9 @@ class _Evaluator:
             try:
                 o = self.p.orbit(x)
                 f = o.cost / self.cs if math.isfinite(o.cost) and o.ok else 1e3
-                g = np.concatenate([v.ravel() for v in o.constraints.values()]) - GRID_MARGIN
-                h = np.concatenate([v.ravel() for v in o.equalities.values()])
+                g = np.concatenate([v.ravel() for k, v in o.constraints.items() if k not in self.drop]
+                                   + [np.zeros(0)]) - GRID_MARGIN
+                h = np.concatenate([v.ravel() for k, v in o.equalities.items() if k not in self.drop] + [np.zeros(0)])
                 if not (np.all(np.isfinite(g)) and np.all(np.isfinite(h))):
                     raise FloatingPointError
             except (FloatingPointError, np.linalg.LinAlgError, ParameterError, ValueError):
@@ -250,6 +251,32 @@ def _restore(ev: _Evaluator, x0, bounds, max_iter: int):
         r = least_squares(res, x0, jac=jac, bounds=(lo, hi), method="trf", max_nfev=max_iter, xtol=1e-12,
                           ftol=1e-12, gtol=1e-12)
     return r.x, int(r.nfev)
+
+
+def _diagnose(problem: GaitProblem, x, bounds, cost_scale: float, orbit, max_groups: int = 8) -> list[str]:
+    """Which constraint blocks: the groups violated or active at ``x`` whose removal lets the restoration succeed.
+
+    Each candidate (at most ``max_groups``, the most violated first) is dropped in turn and the
+    least-squares restoration is run from ``x`` (bounded); the names that then reach a feasible
+    orbit are returned, the one with the smallest remaining cost first. Empty if none does.
+    """
+    cand = []
+    for k, v in orbit.constraints.items():
+        cand.append((float(np.min(v)), k))
+    for k, v in orbit.equalities.items():
+        cand.append((-float(np.max(np.abs(v))), k))
+    cand = [k for val, k in sorted(cand) if val < 10 * GRID_MARGIN][:max_groups]
+    found = []
+    for k in cand:
+        ev = _Evaluator(problem, cost_scale, drop=(k,))
+        _, g, h = ev.values(x)
+        ev._shape = (g.size, h.size)
+        xr, _ = _restore(ev, x, bounds, 60)
+        _, g, h = ev.values(xr)
+        if max(float(np.max(-g, initial=0.0)), float(np.max(np.abs(h), initial=0.0))) <= FEAS_TOL \
+                and problem.orbit(xr).ok:
+            found.append(k)
+    return found
 
 
 def design_gait(robot: str = "compass-gait", *, speed: float, step_length: float | None = None,
@@ -377,8 +404,14 @@ def design_gait(robot: str = "compass-gait", *, speed: float, step_length: float
         blocking = name if viol > FEAS_TOL or o.ok else "fixed_point"
         if viol <= FEAS_TOL and o.ok:
             blocking = dname or "fixed_point"
+        freed = _diagnose(problem, x, bounds, cost_scale, o)
+        how = "largest violation at the least-violating design"
+        if freed:
+            blocking = freed[0]
+            how = "without it the restoration finds a gait" + (f"; so it does without {', '.join(map(repr, freed[1:]))}"
+                                                              if len(freed) > 1 else "")
         msg = (f"infeasible: no start of {starts} found a gait; the blocking constraint is {blocking!r}"
-               f" (scaled violation {max(viol, dviol):.3g} at the least-violating design)")
+               f" ({how}; scaled violation {max(viol, dviol):.3g})")
         if blocking == "torque":
             msg += f": peak torque {np.max(np.abs(o.tau)):.4g} N m needed, limit {problem.limits.max_torque:.4g} N m"
     return DesignResult(status, msg, blocking, problem, x, o, margins, dense, elapsed, total_iter, records)

@@ -1,0 +1,98 @@
+"""``underwalk design ROBOT --speed V ...``: a periodic gait by optimization, its gait file and figures."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+__all__ = ["register"]
+
+
+def _design(args) -> int:
+    from .. import _validate as V
+    from ..design import Limits, design_gait
+    from ..design.figures import design_figures
+    from ..design.gaitfile import write_gait
+    from ..design.solve import ROBOTS
+    from ..errors import ConfigError
+    from ..scenario import load_scenario
+    from ..sim.io import prepare_out_dir, to_jsonable
+    from ..walking import walker_from_scenario
+
+    if args.robot not in ROBOTS:
+        raise ConfigError(f"ROBOT = {args.robot!r}: the designer knows {', '.join(ROBOTS)} (RABBIT and the three-link"
+                          " walker are not in underwalk.robots yet)")
+    out = prepare_out_dir(args.out)
+    lim = Limits()
+    kw = {}
+    for flag, key, lo in (("max_torque", "max_torque", 0.0), ("mu", "mu", 0.0), ("clearance", "clearance", None),
+                          ("knee_limit", "knee_limit", None)):
+        v = getattr(args, flag)
+        if v is not None:
+            kw[key] = V.number(v, f"--{flag.replace('_', '-')}", lo=lo if lo is not None else -1.0,
+                               lo_open=lo is not None, hi=1e6)
+    lim = Limits(**{**vars(lim), **kw})
+    res = design_gait(args.robot, speed=args.speed, step_length=args.step_length, limits=lim, degree=args.degree,
+                      slope=args.slope, starts=args.starts, max_iter=args.max_iter,
+                      progress=None if not args.quiet else False)
+    files = []
+    gait_file = out / "gait.toml"
+    d = res.summary()
+    if res.feasible:
+        write_gait(res, gait_file)
+        files.append(str(gait_file))
+        walk = None
+        if args.film_steps > 0:
+            setup = walker_from_scenario(load_scenario(gait_file), steps=args.film_steps)
+            walk = setup.run()
+            d["walk"] = {"status": walk.status, "steps_completed": walk.steps_completed,
+                         "steps_requested": walk.steps_requested}
+        files += design_figures(res, out, walk=walk)
+    d["gait_file"] = str(gait_file) if res.feasible else None
+    d["files"] = files
+    d["starts"] = res.starts
+    if args.json:
+        keep = ("status", "message", "blocking", "cost", "speed", "step_length", "period", "margins", "solve_time_s",
+                "iterations", "gait_file", "map_slope", "peak_torque", "walk", "files")
+        print(json.dumps(to_jsonable({k: d[k] for k in keep if k in d})))
+    else:
+        print(f"{args.robot}: {res.message}")
+        if res.feasible:
+            print(f"  J = {d['cost']:.6g} N^2 m, speed {d['speed']:.4f} m/s, step {d['step_length']:.4f} m,"
+                  f" period {d['period']:.4f} s, restricted-map slope {d['map_slope']:.4f},"
+                  f" peak torque {d['peak_torque']:.4g} N m")
+            tight = sorted(res.margins.items(), key=lambda kv: kv[1])[:4]
+            print("  tightest constraints (scaled margin): " + ", ".join(f"{k} {v:.3g}" for k, v in tight))
+            if "walk" in d:
+                print(f"  full model: {d['walk']['status']}, {d['walk']['steps_completed']} of"
+                      f" {d['walk']['steps_requested']} steps")
+            print(f"  solved in {res.solve_time_s:.2f} s, {res.iterations} iterations; wrote {', '.join(files)}")
+    if not res.feasible:
+        print(f"underwalk design: {res.message}", file=sys.stderr)
+        return 1
+    return 0 if math.isfinite(d["cost"]) else 1
+
+
+def register(sub) -> None:
+    p = sub.add_parser("design", help="design a periodic gait by optimization (HZD, Bezier constraints)",
+                       description="Design a periodic gait: Bezier virtual constraints of degree M in the normalized"
+                       " phase, impact invariant by construction, the periodic orbit from the 2-D hybrid zero dynamics,"
+                       " J = (1/L) int |tau|^2 dt minimized by SLSQP under named constraints (docs/design.md). Writes"
+                       " gait.toml (usable by 'underwalk walk' and 'underwalk gait') and figures.")
+    p.add_argument("robot", help="compass-gait or four-link-ctu")
+    p.add_argument("--speed", type=float, required=True, help="target average speed [m/s]")
+    p.add_argument("--step-length", type=float, default=None, help="target step length [m] (default: free)")
+    p.add_argument("--max-torque", type=float, default=None, help="peak torque per joint [N m] (default 50)")
+    p.add_argument("--mu", type=float, default=None, help="friction coefficient (default 0.8)")
+    p.add_argument("--clearance", type=float, default=None, help="mid-swing foot clearance [m] (default 0.01)")
+    p.add_argument("--knee-limit", type=float, default=None, help="knee hyperextension allowed [rad] (default 0)")
+    p.add_argument("--degree", type=int, default=5, help="Bezier degree M (default 5)")
+    p.add_argument("--slope", type=float, default=0.0, help="ground slope [rad] (default 0)")
+    p.add_argument("--starts", type=int, default=3, help="optimizer starts (default 3)")
+    p.add_argument("--max-iter", type=int, default=150, help="SLSQP iterations per start (default 150)")
+    p.add_argument("--film-steps", type=int, default=10, help="steps walked in the full model for film.png (0: none)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON line")
+    p.add_argument("--out", required=True, help="directory for gait.toml and the figures")
+    p.set_defaults(func=_design)

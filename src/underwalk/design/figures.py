@@ -1,0 +1,119 @@
+"""Figures of a designed gait (matplotlib Figures, no pyplot): constraints, torques, ground forces, clearance.
+
+Each function takes a :class:`~underwalk.design.DesignResult` and draws its orbit on a fine
+Chebyshev grid (4x the optimization grid), against the phase ``s``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["plot_constraints", "plot_torques", "plot_ground", "plot_clearance", "design_figures"]
+
+
+def _fig(figsize=(6.4, 4.0)):
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=figsize, layout="constrained")
+
+
+def _dense(result):
+    p = result.problem
+    return p.orbit(result.x, p.dense(4 * p.N))
+
+
+def plot_constraints(result, orbit=None):
+    """The virtual constraints ``q_a(s)`` [rad] with their Bezier control points."""
+    o = orbit or _dense(result)
+    p = result.problem
+    fig = _fig()
+    ax = fig.subplots()
+    M = p.M
+    for r, j in enumerate(p.act):
+        (line,) = ax.plot(o.s, o.q[j], label=p.model.coords.names[j])
+        ax.plot(np.arange(M + 1) / M, o.A[r], "o--", color=line.get_color(), ms=4, lw=0.6, alpha=0.7)
+    ax.set_xlabel("s = (theta - theta+) / (theta- - theta+)")
+    ax.set_ylabel("angle [rad]")
+    ax.set_title(f"virtual constraints (Bezier degree {M}; circles: coefficients, the first two impact invariant)",
+                 fontsize=8)
+    ax.legend(fontsize=8)
+    return fig
+
+
+def plot_torques(result, orbit=None):
+    """Torques along the orbit [N m] with the limit."""
+    o = orbit or _dense(result)
+    p = result.problem
+    fig = _fig()
+    ax = fig.subplots()
+    for r, j in enumerate(p.act):
+        ax.plot(o.s, o.tau[r], label=f"tau {p.model.coords.names[j]}")
+    T = p.limits.max_torque
+    ax.axhline(T, color="r", ls="--", lw=0.8, label=f"limit +-{T:g} N m")
+    ax.axhline(-T, color="r", ls="--", lw=0.8)
+    peak = float(np.max(np.abs(o.tau)))
+    ax.set_ylim(-1.3 * max(peak, 1e-9), 1.3 * max(peak, 1e-9)) if peak < 0.5 * T else None
+    ax.set_xlabel("s")
+    ax.set_ylabel("torque [N m]")
+    ax.set_title(f"torques: peak {peak:.3g} N m, J = {o.cost:.4g} N^2 m", fontsize=9)
+    ax.legend(fontsize=8)
+    return fig
+
+
+def plot_ground(result, orbit=None):
+    """Normal ground force [N] and the friction ratio ``F_t / F_n`` with ``+-mu``."""
+    o = orbit or _dense(result)
+    p = result.problem
+    fig = _fig((6.4, 5.0))
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    ax1.plot(o.s, o.force[1], color="k")
+    ax1.axhline(p.limits.min_normal * p.weight, color="r", ls="--", lw=0.8, label="lower limit")
+    ax1.set_ylabel("normal force [N]")
+    ax1.legend(fontsize=8)
+    ax2.plot(o.s, o.force[0] / o.force[1], color="C0", label="stance")
+    mu = p.limits.mu
+    ax2.axhline(mu, color="r", ls="--", lw=0.8, label=f"mu = {mu:g}")
+    ax2.axhline(-mu, color="r", ls="--", lw=0.8)
+    ax2.plot([1.0], [o.impulse[0] / o.impulse[1]], "C3s", label="impact impulse")
+    ax2.set_ylabel("F_t / F_n")
+    ax2.set_xlabel("s")
+    ax2.legend(fontsize=8)
+    ax1.set_title("ground reaction at the stance foot (Newton on the centre of mass)", fontsize=9)
+    return fig
+
+
+def plot_clearance(result, orbit=None):
+    """Swing-foot height above the ground [m] and the clearance profile."""
+    o = orbit or _dense(result)
+    p = result.problem
+    fig = _fig()
+    ax = fig.subplots()
+    ax.plot(o.s, o.height, color="k", label="swing foot")
+    if p.spec.clearance:
+        ax.plot(o.s, p.limits.clearance * 4 * o.s * (1 - o.s), "r--", lw=0.8, label="profile")
+    else:
+        ax.axhline(0.0, color="0.5", lw=0.6)
+        ax.set_title("straight legs: the foot passes the ground at mid-stance; above it when ahead", fontsize=8)
+    ax.set_xlabel("s")
+    ax.set_ylabel("height [m]")
+    ax.legend(fontsize=8)
+    return fig
+
+
+def design_figures(result, out_dir, walk=None, dpi: int = 110) -> list:
+    """Write constraints, torques, ground, clearance, phase portrait (and film strip of ``walk``) PNGs."""
+    from pathlib import Path
+
+    out = Path(out_dir)
+    o = _dense(result)
+    figs = {"constraints.png": plot_constraints(result, o), "torques.png": plot_torques(result, o),
+            "ground.png": plot_ground(result, o), "clearance.png": plot_clearance(result, o),
+            "phase_portrait.png": result.restricted_map().plot()}
+    if walk is not None:
+        strip = walk.plot("film")
+        figs["film.png"] = getattr(strip, "figure", strip)     # walk_strip returns its Axes
+    paths = []
+    for name, fig in figs.items():
+        fig.savefig(out / name, dpi=dpi)
+        paths.append(str(out / name))
+    return paths

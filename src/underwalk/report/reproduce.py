@@ -152,6 +152,12 @@ def run_sweep(specs, runs_dir: Path, resume: bool = True, log=print):
 # ---------------------------------------------------------------------------- observations
 
 
+def _mm(metres: float) -> str:
+    """[mm] to 2 decimals; a clearance that rounds to zero prints as 0.00 whatever the sign of its round-off."""
+    v = round(metres * 1e3, 2)
+    return f"{v if v != 0 else 0.0:.2f}"
+
+
 def _get(summaries, **kw):
     for spec, s in summaries.items():
         if all(getattr(spec, k) == v for k, v in kw.items()):
@@ -358,7 +364,7 @@ def reproduce(out_dir="report", resume: bool = True, animation: bool = True, log
                 continue
             pk = s.get("peak_torque") or {}
             rows.append([spec.label(), s["status"], f"{s['t_end']:.4f}", f"{s['step_length']:.4f}",
-                         "" if s["min_clearance"] is None else f"{s['min_clearance'] * 1e3:.2f}",
+                         "" if s["min_clearance"] is None else _mm(s["min_clearance"]),
                          "" if s["misalignment_max"] is None else f"{s['misalignment_max']:.4f}",
                          ", ".join(f"{v:.2f}" for v in pk.values()), f"{s['effort']:.3g}", spec.why])
         doc.h(3, f"thesis-{fam}")

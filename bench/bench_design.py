@@ -1,0 +1,142 @@
+"""Benchmark: gait design by optimization (issue 9, "Speed").
+
+Two designs, each from the designer's default (deterministic) start, one start, on one core
+(``os.sched_setaffinity`` where the OS has it):
+
+* compass gait with a hip torque, 0.3 m/s on flat ground (defaults: 50 N m, mu 0.8);
+* CTU 4-link (thesis coordinates, start from the thesis's posture (4.27) and its Lagrange
+  constraints (4.30)-(4.32)), 0.3 m/s, torque limit 5 N m.
+
+The first call of each is "cold" (compiled kernels loaded, caches filled); the reported time is the
+median of ``--repeat`` warm calls. Baseline in the same run, for the compass gait: the same SLSQP
+problem with scipy's own finite-difference Jacobians (one pass per function: cost, inequalities,
+equalities; no shared evaluations), started from the restored feasible point like underwalk's.
+Every design is checked: feasible, and one step of the full model from the designed fixed point
+returns to it (|x1 - x0| <= 1e-8).
+
+Targets (issue 9): CTU 4-link gait <= 5 s warm on one core. RABBIT (<= 30 s) and the 11-point CTU sweep
+(<= 60 s on 2 cores) are not benchmarked: RABBIT is not in underwalk.robots yet and ``--sweep`` is not built.
+
+Run: ``python bench/bench_design.py [--repeat 3] [--json]``. Always exits 0; a missed target prints MISS.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+
+import numpy as np
+
+TARGET_CTU_S = 5.0
+
+
+def _pin_one_core() -> str:
+    if hasattr(os, "sched_setaffinity"):
+        cpus = sorted(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {cpus[0]})
+        return f"pinned to cpu {cpus[0]}"
+    return "not pinned (no sched_setaffinity)"
+
+
+def _check_periodic(res) -> float:
+    from underwalk.control import VirtualConstraintController
+    from underwalk.hybrid import Settings
+    from underwalk.hybrid.walk import Walker
+    from underwalk.sim.simulate import Gains, StopRule
+
+    p = res.problem
+    ctl = VirtualConstraintController(p.model, res.constraint_set(), Gains.poles(40.0, 1.0, k=p.k), phase=p.c)
+    wk = Walker(p.model, ctl, StopRule(strike_distance=p.limits.strike_distance, scuff="ignore", q1_reverse=False),
+                Settings(rtol=1e-10, atol=1e-10, max_step=5e-3), slope=p.targets.slope, t_max=3.0)
+    q0, dq0 = res.fixed_point()
+    w = wk.run(q0, dq0, 1)
+    s = w.steps[0]
+    if s.status != "foot_strike":
+        return float("inf")
+    return float(np.max(np.abs(np.r_[s.post_impact_q, s.post_impact_dq] - np.r_[q0, dq0])))
+
+
+def _scipy_fd_baseline(res) -> tuple[float, int, float]:
+    """The same SLSQP problem with scipy's 2-point Jacobians (separately for each function)."""
+    from scipy.optimize import minimize
+
+    from underwalk.design.solve import GRID_MARGIN, _Evaluator, _restore, initial_guess
+
+    p = res.problem
+    x0 = initial_guess(p)
+    bounds = [(a, b) for a, b in zip(np.r_[x0[:-1] - 1.5, 0.02], np.r_[x0[:-1] + 1.5, 1.2])]
+    ev = _Evaluator(p, 1.0)
+    _, g, h = ev.values(x0)
+    ev._shape = (g.size, h.size)
+    t0 = time.perf_counter()
+    xs, _ = _restore(ev, x0, bounds, 150)
+    scale = max(p.orbit(xs).cost, 1e-9)
+
+    def parts(x):
+        o = p.orbit(x)
+        return (o.cost / scale, np.concatenate([v.ravel() for v in o.constraints.values()]) - GRID_MARGIN,
+                np.concatenate([v.ravel() for v in o.equalities.values()]))
+
+    with np.errstate(all="ignore"):
+        r = minimize(lambda x: parts(x)[0], xs, method="SLSQP", bounds=bounds,
+                     constraints=[{"type": "ineq", "fun": lambda x: parts(x)[1]},
+                                  {"type": "eq", "fun": lambda x: parts(x)[2]}],
+                     options={"maxiter": 150, "ftol": 1e-9})
+    return time.perf_counter() - t0, int(r.nit), float(p.orbit(r.x).cost)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    pin = _pin_one_core()
+    from underwalk.design import Limits, design_gait
+
+    cases = {"compass-gait": dict(speed=0.3), "four-link-ctu": dict(speed=0.3, limits=Limits(max_torque=5.0))}
+    rows = {}
+    for robot, kw in cases.items():
+        t0 = time.perf_counter()
+        res = design_gait(robot, starts=1, progress=False, **kw)
+        cold = time.perf_counter() - t0
+        times = []
+        for _ in range(max(1, args.repeat)):
+            t0 = time.perf_counter()
+            res = design_gait(robot, starts=1, progress=False, **kw)
+            times.append(time.perf_counter() - t0)
+        rows[robot] = {"status": res.status, "cost": res.orbit.cost, "iterations": res.iterations,
+                       "cold_s": cold, "warm_s": statistics.median(times), "periodicity": _check_periodic(res)}
+    base_t, base_it, base_cost = _scipy_fd_baseline(design_gait("compass-gait", starts=1, progress=False,
+                                                                **cases["compass-gait"]))
+    ctu = rows["four-link-ctu"]
+    ok = ctu["status"] in ("optimal", "feasible") and ctu["periodicity"] <= 1e-8
+    verdict = "PASS" if ok and ctu["warm_s"] <= TARGET_CTU_S else "MISS"
+    out = {"machine": platform.platform(), "python": sys.version.split()[0], "cpu": pin, "rows": rows,
+           "baseline_compass_scipy_fd": {"time_s": base_t, "iterations": base_it, "cost": base_cost},
+           "target_ctu_s": TARGET_CTU_S, "verdict_ctu": verdict}
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(f"gait design, one start, {pin}, {platform.platform()}")
+    print(f"{'robot':16s} {'status':9s} {'J [N^2 m]':>11s} {'iter':>5s} {'cold [s]':>9s} {'warm [s]':>9s}"
+          f" {'|x1-x0|':>9s}")
+    for robot, r in rows.items():
+        print(f"{robot:16s} {r['status']:9s} {r['cost']:11.5g} {r['iterations']:5d} {r['cold_s']:9.2f}"
+              f" {r['warm_s']:9.2f} {r['periodicity']:9.1e}")
+    cg = rows["compass-gait"]
+    print(f"baseline (compass gait, SLSQP with scipy's per-function finite differences, after the same"
+          f" least-squares restoration): {base_t:.2f} s, {base_it} iterations, J = {base_cost:.5g}")
+    print(f"  underwalk (one pass of nx + 1 evaluations for all Jacobians): {base_t / max(cg['warm_s'], 1e-9):.1f}x"
+          " the baseline's speed")
+    print(f"target CTU 4-link <= {TARGET_CTU_S:g} s warm on one core: {verdict} ({ctu['warm_s']:.2f} s)")
+    print("not measured: RABBIT at 1.05 m/s (robot absent), 11-point CTU sweep (--sweep absent)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -126,3 +126,97 @@ def test_link_file_messages(tmp_path):
         p.write_text(text)
         with pytest.raises(ConfigError, match=str(p).replace(".", r"\.") + ": " + match):
             load_link_file(p)
+
+
+# ----------------------------------------------------------------------------- custom robots in scenarios
+
+_INLINE = """
+[scenario]
+name = "inline-three-link"
+method = "passive"
+{robot_line}
+
+{robot_table}
+
+[initial]
+q = [0.1, 3.0, -0.2]
+dq = [0.5, -1.0, 0.0]
+
+[stop]
+foot_strike = true
+strike_distance = 0.05
+scuff = "ignore"
+
+[run]
+t_max = 0.6
+"""
+
+
+def _three_link_links(model, mass0=None):
+    rows = []
+    for i, k in enumerate(model.params.links):
+        par = "" if i == 0 else f"parent = {model.params.parents[i] + 1}\n"
+        mass = mass0 if i == 1 and mass0 is not None else k.mass
+        rows.append(f"[[robot.links]]\nname = {k.name!r}\nlength = {k.length!r}\nmass = {mass!r}\n"
+                    f"com = {k.com!r}\ninertia = {k.inertia!r}\n{par}" + ("actuated = false\n" if i == 0 else ""))
+    return (f"[robot]\nname = \"mine\"\ngravity = {model.params.gravity!r}\nswing = 2\n\n" + "\n".join(rows))
+
+
+def _scenario(tmp_path, name, robot_line="", robot_table=""):
+    from underwalk.scenario import load_scenario
+
+    p = tmp_path / name
+    p.write_text(_INLINE.format(robot_line=robot_line, robot_table=robot_table))
+    return load_scenario(p), p
+
+
+def test_scenario_robot_inline_files_and_urdf(tmp_path, three, rabbit):
+    import shutil
+
+    q3 = np.array([0.1, 3.0, -0.2])
+    sc, _p = _scenario(tmp_path, "inline.toml", robot_table=_three_link_links(three))
+    model = sc.robot()
+    assert model.params.parents == (-1, 0, 0) and model.params.swing == 1
+    np.testing.assert_allclose(model.mass_matrix(q3), three.mass_matrix(q3), rtol=1e-14, atol=1e-14)   # same numbers
+    # a link-table file and a parts file, relative to the scenario's directory
+    (tmp_path / "robots").mkdir()
+    shutil.copy(data_path("rabbit.toml"), tmp_path / "robots" / "rabbit.toml")
+    shutil.copy(data_path("four_link_ctu.toml"), tmp_path / "robots" / "ctu.toml")
+    q5 = np.array([0.1, -0.2, 3.3, 0.4, 0.05])
+    sc, _p = _scenario(tmp_path, "file.toml", robot_line='robot = "robots/rabbit.toml"')
+    np.testing.assert_allclose(sc.robot().mass_matrix(q5), rabbit.mass_matrix(q5), rtol=1e-14, atol=1e-14)
+    sc, _p = _scenario(tmp_path, "parts.toml", robot_line='robot = "robots/ctu.toml"')
+    ctu = robots.four_link_ctu()
+    q4 = np.array([0.1, 3.0, -0.2, 0.3])
+    np.testing.assert_allclose(sc.robot().mass_matrix(q4), ctu.mass_matrix(q4), rtol=1e-14, atol=1e-14)
+    # a URDF (written by tests/test_urdf.py's helper from the RABBIT data file)
+    from test_urdf import _frost_like
+
+    (tmp_path / "robots" / "rabbit.urdf").write_text(_frost_like(load_link_file(data_path("rabbit.toml"))))
+    sc, _p = _scenario(tmp_path, "urdf.toml", robot_line='robot = "robots/rabbit.urdf"')
+    np.testing.assert_allclose(sc.robot().mass_matrix(q5), rabbit.mass_matrix(q5), rtol=1e-12, atol=1e-12)
+
+
+def test_scenario_robot_messages(tmp_path, three):
+    with pytest.raises(ConfigError, match=r"bad\.toml: robot\.links\[1\]\.mass = -1\.0 kg: must be > 0"):
+        _scenario(tmp_path, "bad.toml", robot_table=_three_link_links(three, mass0=-1.0))
+    with pytest.raises(ConfigError, match="scenario.robot conflicts with the .robot. table"):
+        _scenario(tmp_path, "both.toml", robot_line='robot = "rabbit"', robot_table=_three_link_links(three))
+    sc, p = _scenario(tmp_path, "missing.toml", robot_line='robot = "nowhere/robot.urdf"')
+    with pytest.raises(ConfigError, match=r"missing\.toml: scenario\.robot.*nowhere/robot\.urdf: no such URDF file"):
+        sc.robot()
+
+
+def test_walk_command_takes_an_inline_tree_robot(tmp_path, three):
+    """`underwalk walk` on a scenario whose robot is given inline (a passive step of the three-link tree)."""
+    import json
+    import subprocess
+    import sys
+
+    _sc, p = _scenario(tmp_path, "walk.toml", robot_table=_three_link_links(three))
+    out = subprocess.run([sys.executable, "-m", "underwalk", "walk", str(p), "--steps", "1", "--json"],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode in (0, 1), out.stderr
+    res = json.loads(out.stdout)
+    assert res["scenario"] == "inline-three-link" and res["steps_requested"] == 1
+    assert res["steps"][0]["duration"] > 0.1          # it integrated the tree's dynamics, not an immediate error

@@ -4,7 +4,10 @@ The thesis experiments ship as ``thesis-acrobot``, ``thesis-regression``,
 ``thesis-lagrange`` and ``thesis-lagrange4`` (``underwalk/scenarios/``).
 A scenario file has the tables::
 
-    [scenario]     name, description, robot, coordinates ("thesis" | "chain")
+    [scenario]     name, description, robot, coordinates ("thesis" | "chain"); robot is a
+                   shipped name or a parts / link-table / URDF file (underwalk.robots.custom)
+    [robot]        instead of scenario.robot: the links inline, [[robot.links]] with length,
+                   mass, com, inertia, parent (underwalk.robots.links)
     [constraints]  preset = NAME (underwalk.constraints.PRESETS, or "embedding-refit": the
                    regression of q2..q4 on q1 redone on the embedding's step), or one
                    table per constrained coordinate:
@@ -100,6 +103,7 @@ _SCHEMA = {
     "scenario": {"name": _str, "description": _str, "robot": _str, "coordinates": _str,
                  "method": lambda w, v: V.choice(v, w, METHODS)},
     "constraints": None,  # checked separately
+    "robot": None,        # inline [[robot.links]]: checked by underwalk.robots.links.parse_links
     "initial": {"q": _vec, "dq": _vec, "project": lambda w, v: V.flag(v, w)},
     "control": {"gain": _gain, "k1": _gain_vec, "k2": _gain_vec, "omega": _omega, "zeta": _num(lo=0.0)},
     "stop": {"foot_strike": lambda w, v: V.flag(v, w), "strike_tolerance": _num(lo=0.0, unit="m"),
@@ -285,6 +289,12 @@ def _check(data: dict, src: str) -> None:
             if key not in fields:
                 raise ConfigError(f"{src}: unknown key {path} (allowed: {', '.join(fields)})")
             fields[key](f"{src}: {path}", val)
+    if "robot" in data:
+        from .robots.links import parse_links
+
+        if "robot" in data.get("scenario", {}):
+            raise ConfigError(f"{src}: scenario.robot conflicts with the [robot] table: give one of them")
+        parse_links(data["robot"], src, "robot")
     method = data.get("scenario", {}).get("method", "three-constraints")
     _check_steps(data, src, method)
     if method == "embedding":
@@ -355,12 +365,15 @@ class Scenario:
             name = sc.get("robot", "four-link-ctu")
             coords = sc.get("coordinates", "thesis")
             try:
-                if name == "four-link-ctu":
+                if "robot" in self.data:      # inline [[robot.links]] (underwalk.robots.links)
+                    self._robot = robots.custom.inline(self.data["robot"], self.source)
+                elif name == "four-link-ctu":
                     self._robot = four_link_ctu(coordinates=coords)
                 elif name == "four-link-ideal":
                     self._robot = four_link_ideal(coordinates=coords)
-                else:
-                    self._robot = robots.get(name)
+                else:                         # a shipped name, a parts / link-table / URDF file
+                    base = Path(self.source).parent if Path(self.source).is_file() else None
+                    self._robot = robots.custom.resolve(name, base, sc.get("coordinates"))
             except UnderwalkError as exc:
                 raise ConfigError(f"{self.source}: scenario.robot / scenario.coordinates: {exc}") from None
         return self._robot

@@ -43,7 +43,7 @@ _check_command_modules(COMMANDS)
 def _robot_show(args) -> int:
     from .. import robots
 
-    model = robots.get(args.name)
+    model = robots.custom.resolve(args.name)      # a shipped name, a parts / link-table / URDF file
     print(model.describe())
     if args.latex:
         tex = model.latex(numeric=args.numeric)
@@ -355,7 +355,7 @@ def build_parser() -> argparse.ArgumentParser:
     robot = sub.add_parser("robot", help="inspect a robot model")
     rsub = robot.add_subparsers(dest="robot_command", required=True)
     show = rsub.add_parser("show", help="parameters (and with --latex the equations D, C, G)")
-    show.add_argument("name", help="acrobot, four-link-ideal or four-link-ctu")
+    show.add_argument("name", help="a robot name (acrobot, four-link-ctu, rabbit, ...) or a parts, link-table or URDF file")
     show.add_argument("--latex", action="store_true", help="print D, C, G, K, P as LaTeX")
     show.add_argument("--numeric", action="store_true",
                       help="with --latex: substitute the robot's parameter values (6 digits)")

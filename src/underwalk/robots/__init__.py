@@ -14,13 +14,14 @@
 =====================  ==========================================================
 """
 
+from . import custom
 from .acrobot import acrobot
 from .compass_gait import compass_gait
 from .four_link import Walker, four_link_ctu, four_link_ideal
 from .literature import TreeWalker, rabbit, rabbit_hzd2003, three_link_walker
 
 __all__ = ["acrobot", "four_link_ideal", "four_link_ctu", "compass_gait", "three_link_walker", "rabbit", "rabbit_hzd2003",
-           "Walker", "TreeWalker", "get", "NAMES"]
+           "Walker", "TreeWalker", "get", "NAMES", "custom"]
 
 NAMES = ("acrobot", "four-link-ideal", "four-link-ctu", "compass-gait", "three-link-walker", "rabbit", "rabbit-hzd2003")
 

@@ -39,6 +39,7 @@ hold), so the stored torque trace is the staircase itself.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -57,6 +58,9 @@ __all__ = ["SampledPhase", "SampledRun", "perturbed_plant", "realloop_parts", "r
 MAX_PERIOD = 0.1
 #: the smallest [s]: 10 MHz, beyond any robot's controller (each sample costs ~0.1 ms of simulation)
 MIN_PERIOD = 1e-7
+#: runs kept in SampledPhase.history and .traces (a step map called many times must not grow without bound)
+MAX_HISTORY = 10_000
+MAX_TRACES = 50
 #: the most stored points of one interval (an interval of 1 ms at the 1e-14 s minimal step would need 1e11)
 _INTERVAL_POINTS = 20_000
 
@@ -197,10 +201,7 @@ class SampledPhase:
         self.rest = PhaseSimulator(plant, self.held, [replace(g, at_start=0) for g in guards], inner, slope=slope,
                                    phase=c)
         self.evaluate = _Evaluator(controller, plant.n, plant.m)
-        #: per run: samples, saturated samples, peak |command| and |applied| per joint, max |dq_est - dq|
-        self.history: list[dict] = []
-        #: per run: (samples (K,), tau_cmd (m, K), tau_motor (m, K), dq_est (n, K), dq_true (n, K)) for the plots
-        self.traces: list[tuple] = []
+        self.reset_history()
 
     def describe(self) -> dict:
         """The loop's settings, JSON-ready."""
@@ -208,19 +209,26 @@ class SampledPhase:
                 "actuator": self.actuator.describe()}
 
     def report(self) -> dict:
-        """Totals over the runs since construction (or :meth:`reset_history`), JSON-ready."""
-        h = self.history
-        m = self.plant.m
-        peak_c = np.max([r["peak_command"] for r in h], axis=0).tolist() if h else [0.0] * m
-        return {**self.describe(), "runs": len(h), "samples": int(sum(r["samples"] for r in h)),
-                "saturated_samples": int(sum(r["saturated_samples"] for r in h)),
-                "saturated_per_run": [r["saturated_samples"] for r in h], "peak_command": peak_c,
-                "max_velocity_estimate_error": max((r["max_dq_error"] for r in h), default=0.0),
-                "max_output_error": _nanmax([r["max_output_error"] for r in h])}
+        """Totals over the runs since construction (or :meth:`reset_history`), JSON-ready.
+
+        ``saturated_per_run`` lists the last :data:`MAX_HISTORY` runs; the totals cover all.
+        """
+        tot = self._totals
+        return {**self.describe(), "runs": tot["runs"], "samples": tot["samples"],
+                "saturated_samples": tot["saturated"], "saturated_per_run": [r["saturated_samples"] for r in self.history],
+                "peak_command": tot["peak"].tolist(), "max_velocity_estimate_error": tot["dq_err"],
+                "max_output_error": tot["out_err"]}
 
     def reset_history(self) -> None:
-        self.history = []
-        self.traces = []
+        """Forget the runs (totals, history and traces)."""
+        #: per run (the last MAX_HISTORY): samples, saturated samples, peak |command| per joint, max |dq_est - dq|,
+        #: max |constraint error|
+        self.history: deque = deque(maxlen=MAX_HISTORY)
+        #: per run (the last MAX_TRACES): (samples (K,), tau_cmd (m, K), tau_motor (m, K), dq_est (n, K),
+        #: dq_true (n, K)) for the plots
+        self.traces: deque = deque(maxlen=MAX_TRACES)
+        self._totals = {"runs": 0, "samples": 0, "saturated": 0, "peak": np.zeros(self.plant.m), "dq_err": math.nan,
+                        "out_err": math.nan}
 
     def run(self, q0, dq0, t_max: float, t0: float = 0.0) -> SampledRun:
         """Run the sampled loop from ``(q0, dq0)`` at ``t0`` to a stopping guard or ``t_max`` [s]."""
@@ -310,6 +318,14 @@ class SampledPhase:
                              "max_dq_error": float(err.max()) if err.size and np.all(np.isfinite(err)) else math.nan,
                              "max_output_error": float(np.abs(E).max()) if E.size else math.nan})
         self.traces.append((out.samples, out.tau_cmd, out.tau_motor, out.dq_est, out.dq_true))
+        rec = self.history[-1]
+        tot = self._totals
+        tot["runs"] += 1
+        tot["samples"] += rec["samples"]
+        tot["saturated"] += rec["saturated_samples"]
+        tot["peak"] = np.maximum(tot["peak"], rec["peak_command"])
+        tot["dq_err"] = _nanmax([tot["dq_err"], rec["max_dq_error"]])
+        tot["out_err"] = _nanmax([tot["out_err"], rec["max_output_error"]])
         return out
 
 

@@ -279,3 +279,13 @@ def test_user_template_controller_matches_python(ctu, tmp_path):
     assert np.max(np.abs(runs[0].x[:, -1] - runs[1].x[:, -1])) < 1e-9
     with pytest.raises(uw.ParameterError, match="no such file"):
         TemplateController(ctu, tmp_path / "missing.py", ())
+
+
+def test_overflowing_start_ends_at_once(cg):
+    # dq = 1e308 squares to inf in the first evaluation: the phase ends as diverged at t = 0 (it used to spin on
+    # a NaN step size); the walk reports that, not a stance-check status computed from non-finite forces
+    ph = PhaseSimulator(cg, Passive(cg), [], Settings())
+    run = ph.run([0.0, math.pi], [1e308, 0.0], 1.0)
+    assert run.status == "diverged" and run.code == 9
+    w = walk(cg, Passive(cg), [0.0, math.pi], [1e308, 0.0], stop=CG_STOP, steps=2, mu=1.0)
+    assert w.status == "diverged" and "non-finite" in w.message

@@ -411,7 +411,11 @@ def simulate(method, x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd
     status = ST_RUNNING
     r = rhs(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[0])
     stats[0] += 1
-    if not math.isfinite(r):
+    finite0 = math.isfinite(r)
+    for i in range(m):
+        if not (math.isfinite(x[i]) and math.isfinite(K[0, i])):
+            finite0 = False     # e.g. dq = 1e308: the squared velocities overflow at once
+    if not finite0:
         return npts, T, X, ST_NON_FINITE, nev, EC, ET, EX, EG, stats
     if abs(r) < sing_tol:
         return npts, T, X, ST_SINGULAR, nev, EC, ET, EX, EG, stats
@@ -466,8 +470,12 @@ def simulate(method, x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd
         if t + hs > t_max:
             hs = t_max - t
         accepted = False
+        tries = 0
         while not accepted:
-            if hs < h_min_abs:
+            tries += 1
+            # (not >=: a NaN step size collapses too); 60 rejections in a row shrink any step below the
+            # minimum (each at least x0.2), so the bound only ends what cannot succeed
+            if not hs >= h_min_abs or tries > 60:
                 status = ST_STEP_COLLAPSE
                 break
             if method == M_DP5:

@@ -185,7 +185,7 @@ def phase_message(run: PhaseRun, settings: Settings) -> str:
     if run.status in texts:
         return texts[run.status]
     why = {8: f"the bound of {settings.max_points} integrator steps was used up",
-           9: "the controller's torques became non-finite (overflow)",
+           9: "the state or the controller's torques became non-finite (overflow)",
            10: "the step size collapsed below the minimal step",
            11: f"max |dq| = {vmax:.4g} rad/s exceeded max_velocity = {settings.max_velocity:g}"}.get(run.code, "")
     return f"diverged at t = {t:.6f} s: {why}" if why else f"{run.status} at t = {t:.6f} s"

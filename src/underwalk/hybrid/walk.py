@@ -275,13 +275,17 @@ class Walker:
             cut = npts
             fn_min, fr_max = math.nan, math.nan
             if self.check_stance and npts:
-                F = ground_reaction_along(model, run.x[:n], run.x[n:], run.ddq, self.slope, self._weights)
-                fn_min = float(F[1].min())
-                with np.errstate(divide="ignore", invalid="ignore"):
+                with np.errstate(all="ignore"):
+                    F = ground_reaction_along(model, run.x[:n], run.x[n:], run.ddq, self.slope, self._weights)
                     ratio = np.abs(F[0]) / F[1]
-                bad_n = np.flatnonzero(F[1] <= 0.0)
-                bad_f = np.flatnonzero(~(ratio <= self.mu)) if math.isfinite(self.mu) else np.array([], int)
-                fr_max = float(np.nanmax(np.where(F[1] > 0, ratio, np.nan))) if np.any(F[1] > 0) else math.inf
+                # judged where the state is finite: a phase that diverged ends with its own status
+                ok = np.isfinite(F).all(axis=0)
+                fn_min = float(F[1][ok].min()) if ok.any() else math.nan
+                bad_n = np.flatnonzero(ok & (F[1] <= 0.0))
+                bad_f = (np.flatnonzero(ok & (F[1] > 0) & ~(ratio <= self.mu)) if math.isfinite(self.mu)
+                         else np.array([], int))
+                pos = ok & (F[1] > 0)
+                fr_max = float(ratio[pos].max()) if pos.any() else math.inf
                 first = min(bad_n[0] if bad_n.size else npts, bad_f[0] if bad_f.size else npts)
                 if first < npts:
                     cut = first + 1

@@ -471,3 +471,33 @@ def test_embedding_tolerance_rows():
     for r in rows:
         assert len(r["statuses"]) == 2 and all(s in STATUSES for pair in r["statuses"] for s in pair)
         assert r["continuous"] == sum(c == "foot_strike" for c, _ in r["statuses"]) / 2
+
+
+def test_realloop_table_fuzz():
+    # any [realloop] table either builds a sampled walker or fails with one ConfigError naming the file
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    from underwalk.errors import ConfigError
+    from underwalk.hybrid.sampled import REALLOOP_KEYS
+
+    sc = load_scenario("compass-gait")
+    leaf = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-2, 2), st.integers(-3, 10 ** 30),
+                     st.booleans(), st.text(max_size=6), st.sampled_from(["backward", "butterworth", "lowpass"]))
+    value = st.one_of(leaf, st.lists(leaf, max_size=4))
+    tables = st.dictionaries(st.sampled_from(sorted(REALLOOP_KEYS) + ["bogus"]), value, max_size=5)
+
+    @settings(max_examples=60, deadline=None, database=None, derandomize=True)
+    @given(tables)
+    def check(table):
+        data = {**sc.data, "realloop": table}
+        try:
+            from underwalk.scenario import Scenario, check_scenario_data
+
+            check_scenario_data(data, sc.source)
+            walker_from_scenario(Scenario(data, sc.source), steps=1)
+        except ConfigError as exc:
+            msg = str(exc)
+            assert sc.source in msg and "\n" not in msg.strip(), msg
+
+    check()

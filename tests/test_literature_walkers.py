@@ -220,3 +220,92 @@ def test_walk_command_takes_an_inline_tree_robot(tmp_path, three):
     res = json.loads(out.stdout)
     assert res["scenario"] == "inline-three-link" and res["steps_requested"] == 1
     assert res["steps"][0]["duration"] > 0.1          # it integrated the tree's dynamics, not an immediate error
+
+
+# ----------------------------------------------------------------------------- the book's example (three-link walker)
+
+#: the book's example (Westervelt et al. 2007; walker_main.m of the book's code): constraint coefficients,
+#: switching angle th1d = pi/8, and the demo's pre-impact stance-leg velocity omega1 = 1.55 rad/s
+BOOK_A = (0.512, 0.073, 0.035, -0.819, -2.27, 3.26, 3.11, 1.89)
+TH1D = math.pi / 8
+OMEGA1 = 1.55
+
+
+def _book_constraints(model, a=BOOK_A, th1d=TH1D):
+    """h1 = th3 - P1(th1), h2 = th2 + th1 - P2(th1)(th1 - th1d)(th1 + th1d) in tree coordinates.
+
+    The book's angles are absolute: th1 = q1 (stance leg), th2 = q1 + q2 - pi (the swing leg as a line
+    from its foot to the hip: foot = hip - r (sin th2, cos th2)), th3 = q1 + q3 (torso). So
+    q3 = P1(q1) - q1 and q2 = pi - 2 q1 + P2(q1) (q1^2 - th1d^2), both polynomials in the phase q1.
+    """
+    from numpy.polynomial import polynomial as P
+
+    from underwalk.constraints import ConstraintSet, Polynomial
+
+    p3 = np.array(a[:4]) - np.array([0.0, 1.0, 0.0, 0.0])
+    p2 = P.polyadd([math.pi, -2.0], P.polymul(a[4:], [-th1d * th1d, 0.0, 1.0]))
+    dom = (-th1d - 0.05, th1d + 0.05)
+    return ConstraintSet({1: Polynomial(p2, dom), 2: Polynomial(p3, dom)}, n=3, name="book example")
+
+
+def _book_pre_impact(omega1, a=BOOK_A, th1d=TH1D):
+    """The book's sigma_three_link: the state just before impact at th1 = th1d on the constraints, tree coordinates."""
+    a01, a11, a21, a31, a02, a12, a22, a32 = a
+    th1, dth1 = th1d, omega1
+    th3 = a01 + a11 * th1 + a21 * th1 ** 2 + a31 * th1 ** 3
+    dth2 = -(1 - 3 * a12 * th1 ** 2 + a12 * th1d ** 2 - 4 * a22 * th1 ** 3 + 2 * a22 * th1 * th1d ** 2
+             - 5 * a32 * th1 ** 4 + 3 * a32 * th1 ** 2 * th1d ** 2 - 2 * a02 * th1) * dth1
+    dth3 = (a11 + 2 * a21 * th1 + 3 * a31 * th1 ** 2) * dth1
+    return (np.array([th1, math.pi - 2 * th1, th3 - th1]), np.array([dth1, dth2 - dth1, dth3 - dth1]))
+
+
+def test_book_example_start_is_on_the_constraints_with_both_feet_down(three):
+    cs = _book_constraints(three)
+    q, dq = _book_pre_impact(OMEGA1)
+    np.testing.assert_allclose(cs.error(q), 0.0, atol=1e-15)                  # h1 = h2 = 0 (one rounding)
+    x, y = three.foot_position(q)
+    assert y == pytest.approx(0.0, abs=1e-15) and x == pytest.approx(2 * math.sin(TH1D), rel=1e-15)
+    # the velocity is tangent to the constraints: d/dt (q_a - Phi_a(q1)) = 0
+    for i, phi in cs.items():
+        assert dq[i] - phi.d1(q[0]) * dq[0] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_book_example_walks_to_its_periodic_gait(three):
+    """The book's example with its switching at th1 = pi/8 (the phase variable), PD virtual constraints.
+
+    Not the book's finite-time controller: high-gain PD error dynamics (omega = 20 rad/s, zeta = 1,
+    poles near the book's own linear gain, place(..., [-10 -11 -12 -13])). Steps end when q1 reaches
+    pi/8 (the book's event; its swing foot dips ~2 cm below the ground mid-step, which the book's
+    model ignores), then impact and relabeling. The pre-impact stance velocity converges
+    (stable Poincare map) to a fixed point within 0.5% of the demo's start omega1 = 1.55 rad/s.
+    """
+    from underwalk.control.constraint import VirtualConstraintController
+    from underwalk.hybrid import Guard, PhaseSimulator, Settings
+    from underwalk.sim import Gains
+
+    ctrl = VirtualConstraintController(three, _book_constraints(three), Gains.poles(20.0, 1.0, 2))
+    guards = [Guard("phase_end", "phase", +1, "stop", "phase_end", TH1D),
+              Guard("fall_hip", "joint_height", -1, "stop", "fall", 0.5, joint=three.hip_joint)]
+    sim = PhaseSimulator(three, ctrl, guards, Settings(rtol=1e-10, atol=1e-10, max_step=0.01))
+    qm, dqm = _book_pre_impact(OMEGA1)
+    omegas, periods, states = [], [], []
+    for _k in range(40):
+        res = C.impact(three, qm, dqm)
+        assert res.impulse[1] > 0 and res.lift_off_velocity_ground[1] > 0     # a valid impact every step
+        q0, dq0 = C.relabel(three, qm, res.dq)
+        run = sim.run(q0, dq0, 5.0)
+        assert run.status == "phase_end", run.status
+        qm, dqm = run.x[:3, -1], run.x[3:, -1]
+        omegas.append(dqm[0])
+        periods.append(run.t[-1] - run.t[0])
+        states.append(run.x[:, -1].copy())
+    w = np.array(omegas)
+    d = np.abs(np.diff(w))
+    # contraction: every later difference at most 0.8 of the one before it (measured ratio ~0.55),
+    # until the differences reach the integrator's noise (1e-10 tolerances: ~1e-9)
+    big = d > 1e-8
+    assert np.all(d[1:][big[1:]] <= 0.8 * d[:-1][big[1:]])
+    assert d[-1] < 1e-8
+    np.testing.assert_allclose(states[-1], states[-2], atol=1e-7)               # periodic: the same state
+    assert abs(w[-1] - OMEGA1) < 0.005 * OMEGA1
+    assert 1.0 < periods[-1] < 1.3                                               # s; measured 1.1459

@@ -454,6 +454,9 @@ class Scenario:
         """
         if self.method == "embedding":
             return self._prepare_embedding(dq1, gain, t_max, stop_overrides, label, **kwargs)
+        if self.method == "passive":
+            raise ConfigError(f"{self.source}: scenario.method = 'passive' has no constraints to simulate a"
+                              f" controlled step with; walk it: underwalk walk {self.name} --steps 1")
         from .sim.simulate import Simulator, StopRule, project_velocities
 
         run = self._overrides(dq1, gain, t_max, kwargs)

@@ -4,18 +4,26 @@ from __future__ import annotations
 
 import json
 
+from ..errors import UnderwalkError
+
 __all__ = ["register"]
 
 
 def _gait(args) -> int:
     from .. import _validate as V
-    from ..sim.io import atomic_write, prepare_out_dir, to_jsonable
     from ..scenario import load_scenario
+    from ..sim.io import atomic_write, prepare_out_dir, to_jsonable
     from ..walking import find_gait
 
+    for flag, val in (("--basin-span", args.basin_span), ("--basin-steps", args.basin_steps)):
+        if val is not None and not args.basin:
+            raise UnderwalkError(f"{flag} = {val:g} applies only with --basin N")
+    args.basin_span = 0.5 if args.basin_span is None else args.basin_span
+    args.basin_steps = 20 if args.basin_steps is None else args.basin_steps
+    max_iter = V.integer(args.max_iter, "--max-iter", lo=1, hi=1000)
     out = prepare_out_dir(args.out) if args.out else None
     sc = load_scenario(args.scenario)
-    fp = find_gait(sc, tol=args.tol, max_iter=args.max_iter, slope=args.slope, dq1=args.dq1, gain=args.gain)
+    fp = find_gait(sc, tol=args.tol, max_iter=max_iter, slope=args.slope, dq1=args.dq1, gain=args.gain)
     d = fp.as_dict()
     d["scenario"] = sc.name
     if args.basin and fp.converged:
@@ -56,8 +64,8 @@ def _gait(args) -> int:
 
 def _bifurcation(args) -> int:
     from .. import _validate as V
-    from ..sim.io import atomic_write, prepare_out_dir, to_jsonable
     from ..scenario import load_scenario
+    from ..sim.io import atomic_write, prepare_out_dir, to_jsonable
     from ..walking import bifurcation_scenario
     from .main import _values
 
@@ -90,8 +98,8 @@ def register(sub) -> None:
     p.add_argument("--max-iter", type=int, default=30, help="Newton iterations at most (default 30)")
     p.add_argument("--basin", type=int, default=0, metavar="N",
                    help="also the basin of attraction: an N x N grid of perturbations of the post-impact velocities")
-    p.add_argument("--basin-span", type=float, default=0.5, help="half-width of the basin grid [rad/s] (default 0.5)")
-    p.add_argument("--basin-steps", type=int, default=20, help="steps each perturbed start walks (default 20)")
+    p.add_argument("--basin-span", type=float, default=None, help="half-width of the basin grid [rad/s] (default 0.5)")
+    p.add_argument("--basin-steps", type=int, default=None, help="steps each perturbed start walks (default 20)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON line")
     p.add_argument("--out", default=None, help="directory for fixed_point.json, multipliers.png (and basin.png)")
     p.set_defaults(func=_gait)

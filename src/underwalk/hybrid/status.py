@@ -19,8 +19,7 @@ STATUSES = {
     "diverged": "the state or the torques became non-finite, a velocity exceeded its bound, the step size"
                 " collapsed, or the phase used up its bound of integrator steps",
     "singular": "the controller's decoupling term vanished (the constraints cannot be enforced there)",
-    "step_limit": "the run used up its bound of integrator steps or of wall-clock time (underwalk.limits)"
-                  " before the step ended",
+    "step_limit": "the run used up its bound of integrator steps (underwalk.limits) before the step ended",
     # walking: the ground contact during stance and at the impacts (underwalk.hybrid.walk)
     "lift_off": "during stance the ground's normal force on the stance foot became negative: the foot would"
                 " leave the ground",

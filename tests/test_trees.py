@@ -122,6 +122,9 @@ def test_tree_against_pinocchio(trees, n):
         np.testing.assert_allclose(model.com_positions(q), coms, rtol=0, atol=1e-12)
         s = params.swing
         np.testing.assert_allclose(model.foot_position(q), ends[s + 1], rtol=0, atol=1e-12)
+        assert model.swing_row == s + 1
+        for (a, b), link in zip(model.segments, params.links):     # each drawn segment is one link long
+            assert np.linalg.norm(ends[b] - ends[a]) == pytest.approx(link.length, rel=1e-12)
         pin.computeJointJacobians(pm, pd, th)
         Jf = pin.getJointJacobian(pm, pd, jids[s], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
         # the joint frame's Jacobian moved to the foot point: v_foot = v_o + w x r
@@ -360,3 +363,28 @@ def test_relabel_refuses_a_link_off_the_hip():
     assert not C.is_symmetric(model)
     with pytest.raises(ParameterError, match="hangs from link 1, not from the hip"):
         C.relabel(model, np.zeros(model.n))
+
+
+@pytest.mark.slow
+def test_twelve_link_tree_derives_compiles_and_conserves_energy():
+    """12 links (the default link bound): generated, compiled, equal to Pinocchio, energy kept."""
+    rng = np.random.default_rng(12)
+    model = _random_tree(12, rng)
+    pm, pd, _jids = _pin_tree(model.params)
+    order = _dfs(model.params)
+    Pm = np.eye(12)[:, order]
+    for _ in range(3):
+        q, dq = rng.uniform(-3, 3, 12), rng.uniform(-2, 2, 12)
+        D = pin.crba(pm, pd, q[order]).copy()
+        D = np.triu(D) + np.triu(D, 1).T
+        h = pin.rnea(pm, pd, q[order], dq[order], np.zeros(12))
+        np.testing.assert_allclose(model.mass_matrix(q), Pm @ D @ Pm.T, rtol=0, atol=1e-10 * np.abs(D).max())
+        np.testing.assert_allclose(model.bias(q, dq), Pm @ h, rtol=0, atol=1e-10 * max(1.0, np.abs(h).max()))
+    q0, dq0 = rng.uniform(-1, 1, 12), rng.uniform(-1, 1, 12)
+    zero = np.zeros(model.m)
+    sol = solve_ivp(lambda _t, x: np.concatenate((x[12:], model.forward_dynamics(x[:12], x[12:], zero))),
+                    (0.0, 0.5), np.concatenate((q0, dq0)), method="DOP853", rtol=1e-10, atol=1e-10)
+    assert sol.status == 0
+    E = np.array([model.total_energy(x[:12], x[12:]) for x in sol.y.T])
+    K = max(model.kinetic_energy(x[:12], x[12:]) for x in sol.y.T)
+    assert np.abs(E - E[0]).max() <= 1e-7 * K        # as for 5 links (DOP853 at 1e-10)

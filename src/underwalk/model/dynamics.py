@@ -207,6 +207,20 @@ class Model:
         """
         return self.kernels.joint_positions(_vec(q, self.n, "q"), self._p)
 
+    @property
+    def segments(self) -> tuple[tuple[int, int], ...]:
+        """Rows of :meth:`joint_positions` joined by each link, ``(proximal, distal)`` per link (for drawing).
+
+        A chain is ``((0, 1), (1, 2), ..., (n-1, n))``; a tree's link ``i`` joins
+        row ``parents[i] + 1`` to row ``i + 1``.
+        """
+        return tuple((p + 1, i + 1) for i, p in enumerate(self.params.parents))
+
+    @property
+    def swing_row(self) -> int:
+        """Row of :meth:`joint_positions` that is the swing foot (``n`` for a chain, ``swing + 1`` for a tree)."""
+        return self.params.swing + 1
+
     def com_positions(self, q) -> np.ndarray:
         """Centres of mass of the links, chain order, (n, 2) [m]."""
         return self.kernels.com_positions(_vec(q, self.n, "q"), self._p)

@@ -108,3 +108,17 @@ def test_urdf_file_size_bound(tmp_path, monkeypatch, rabbit_table):
     p.write_text(_frost_like(rabbit_table))
     with pytest.raises(ConfigError, match="big.urdf"):
         load_urdf(p)
+
+
+def test_robot_show_reads_urdf_and_link_files(tmp_path, capsys, rabbit_table):
+    from underwalk.cli.main import main
+
+    p = tmp_path / "walker.urdf"
+    p.write_text(_frost_like(rabbit_table))
+    assert main(["robot", "show", str(p)]) == 0
+    out = capsys.readouterr().out
+    assert "5 links, 4 actuated joints" in out and "end of link 2" in out and "swing foot: distal end of link 4" in out
+    assert main(["robot", "show", str(data_path("rabbit_hzd2003.toml"))]) == 0
+    assert "rabbit-hzd2003: 5 links" in capsys.readouterr().out
+    assert main(["robot", "show", str(tmp_path / "missing.urdf")]) == 2
+    assert "missing.urdf: no such URDF file" in capsys.readouterr().err

@@ -2,7 +2,8 @@
 invariance to round-off, 50 steps with a bounded constraint error, infeasible targets named.
 
 The designs are made once per module (compass gait at 0.3 m/s on flat ground, the CTU 4-link at 0.3 m/s with a
-5 N m torque limit), one optimizer start each to keep the file fast.
+5 N m torque limit), one optimizer start each to keep the file fast; the three-link walker and RABBIT (WGK 2003
+parameters at 1.05 m/s) once each at the end.
 """
 
 from __future__ import annotations
@@ -216,8 +217,8 @@ def test_gait_file_round_trip_and_bad_files(compass, compass_file, tmp_path):
 def test_bad_arguments_are_named():
     with pytest.raises(UnderwalkError, match="speed"):
         design_gait("compass-gait", speed=-1.0)
-    with pytest.raises(ParameterError, match="rabbit"):
-        design_gait("rabbit", speed=1.05)
+    with pytest.raises(ParameterError, match="asimo"):
+        design_gait("asimo", speed=1.05)
     with pytest.raises(ParameterError, match="degree"):
         design_gait("compass-gait", speed=0.3, degree=2)
 
@@ -236,3 +237,37 @@ def test_cli_design_json(tmp_path, capsys):
     for name in ("gait.toml", "constraints.png", "torques.png", "ground.png", "clearance.png", "phase_portrait.png",
                  "film.png"):
         assert (tmp_path / name).stat().st_size > 0
+
+
+@pytest.mark.parametrize("robot, kw", [
+    ("three-link-walker", {"speed": 0.5, "step_length": 0.4}),
+    # WGK 2003's RABBIT target: 1.05 m/s, Bezier degree 6, their Table I parameters, 150 N m peak torque
+    ("rabbit-hzd2003", {"speed": 1.05, "degree": 6, "limits": Limits(max_torque=150.0)}),
+])
+def test_walkers_with_a_torso_are_designed_and_walk(robot, kw):
+    from underwalk.control import VirtualConstraintController
+    from underwalk.hybrid import Settings
+    from underwalk.hybrid.walk import Walker
+    from underwalk.sim.simulate import Gains, StopRule
+
+    r = design_gait(robot, starts=1, progress=False, **kw)
+    assert r.feasible, r.message
+    p = r.problem
+    od = p.orbit(r.x, p.dense(257))
+    for name, v in od.constraints.items():
+        assert np.min(v) >= -FEAS_TOL, f"{name} violated between grid points: {np.min(v)}"
+    rm = r.restricted_map()
+    assert rm.status == "ok" and max(rm.invariance_error) <= 1e-12, rm.message
+    assert rm.slope == pytest.approx(r.orbit.delta_zero2, rel=1e-9)
+    ctl = VirtualConstraintController(p.model, r.constraint_set(), Gains.poles(40.0, 1.0, k=p.k), phase=p.c)
+    # check_stance=False: hybrid.walk's stance ground-reaction check is chain-only (on these trees it disagrees with
+    # model.contact.ground_reaction, which the design's forces match, see the controller/Newton test above)
+    wk = Walker(p.model, ctl, StopRule(strike_distance=p.limits.strike_distance, scuff="ignore", q1_reverse=False),
+                Settings(rtol=1e-10, atol=1e-10, max_step=5e-3), t_max=3.0, check_stance=False)
+    q0, dq0 = r.fixed_point()
+    w = wk.run(q0, dq0, 10)
+    assert w.status == "completed", w.message
+    s = w.steps[0]
+    # as for the compass gait: integration at rtol 1e-10 over one step, 100x headroom
+    assert np.max(np.abs(np.r_[s.post_impact_q, s.post_impact_dq] - np.r_[q0, dq0])) <= 1e-8
+    assert s.speed == pytest.approx(kw["speed"], rel=1e-7)

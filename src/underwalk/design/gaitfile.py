@@ -31,7 +31,8 @@ from ..errors import ConfigError, UnderwalkError
 __all__ = ["FORMAT", "gait_data", "write_gait", "gait_to_scenario"]
 
 FORMAT = "underwalk-gait-1"
-_ROBOTS = {"compass-gait": "chain", "four-link-ctu": "thesis"}
+_ROBOTS = {"compass-gait": "chain", "four-link-ctu": "thesis", "three-link-walker": "tree", "rabbit": "tree",
+           "rabbit-hzd2003": "tree"}
 
 
 def gait_data(result, *, omega: float = 40.0, steps: int = 10) -> dict:

@@ -399,8 +399,9 @@ class GaitProblem:
             cons["clearance"] = (height[inner] - prof[inner]) / 0.01
         else:
             # straight legs: the foot must be above the ground wherever it is ahead of the strike distance
-            # (C1 gate: (d - ahead)_+^2 / 0.001 lifts the constraint where the foot is behind)
-            gate = np.maximum(lim.strike_distance - ahead[inner], 0.0) ** 2 / 1e-3
+            # (C1 gate: (0.8 d - ahead)_+^2 / 0.001 lifts the constraint where the foot is behind; it is zero
+            # from 0.8 d on, so between grid points the foot cannot dip under the ground at d)
+            gate = np.maximum(0.8 * lim.strike_distance - ahead[inner], 0.0) ** 2 / 1e-3
             cons["no_early_strike"] = (height[inner] + gate) / 0.01
         for j, sign in self.spec.knees:
             # on the Bezier coefficients: the curve lies in their convex hull, so this holds for every s

@@ -34,8 +34,8 @@ FEAS_TOL = 1e-6
 #: nodes is far below this)
 GRID_MARGIN = 2e-3
 
-#: robots the designer knows (RABBIT and the three-link walker are not in underwalk.robots yet)
-ROBOTS = ("compass-gait", "four-link-ctu")
+#: robots the designer knows
+ROBOTS = ("compass-gait", "four-link-ctu", "three-link-walker", "rabbit", "rabbit-hzd2003")
 
 
 def robot_spec(name: str):
@@ -52,14 +52,56 @@ def robot_spec(name: str):
         # (exact for l1 = l2); stance knee q3 <= limit, swing knee -q4 <= limit (no hyperextension)
         return model, RobotSpec("four-link-ctu", (1.0, 0.0, l2 / (l1 + l2), 0.0), knees=((2, 1), (3, -1)),
                                 clearance=True, coordinates="thesis")
-    raise ParameterError(f"robot {name!r}: the designer knows {', '.join(ROBOTS)} (RABBIT and the three-link walker"
-                         " are not in underwalk.robots yet)")
+    if name in ("rabbit", "rabbit-hzd2003"):
+        model = robots.get(name)
+        lt, lf = model.params.links[0].length, model.params.links[1].length
+        # q1 stance tibia, q2 stance knee, q3 hip, q4 swing knee, q5 torso: theta = q1 + lf/(lt+lf) q2, the
+        # stance foot-to-hip angle to first order in the knee (exact for equal tibia and femur, as on RABBIT)
+        return model, RobotSpec(name, (1.0, lf / (lt + lf), 0.0, 0.0, 0.0), knees=((1, 1), (3, -1)),
+                                clearance=True, coordinates="tree")
+    if name == "three-link-walker":
+        model = robots.get(name)
+        return model, RobotSpec(name, (1.0, 0.0, 0.0), knees=(), clearance=False, coordinates="tree")
+    raise ParameterError(f"robot {name!r}: the designer knows {', '.join(ROBOTS)}")
 
 
 def _fit(s, Y, M):
     """Least-squares Bezier coefficients (k, M+1) of the samples ``Y`` (k, len(s)) at ``s``."""
     B = np.stack([math.comb(M, j) * s ** j * (1 - s) ** (M - j) for j in range(M + 1)], axis=1)
     return np.linalg.lstsq(B, Y.T, rcond=None)[0].T
+
+
+def _rabbit_guess(problem: GaitProblem, L: float):
+    """A symmetric RABBIT step of length ``L``: knees bent 0.15 rad, torso leaning 0.1 rad, the swing knee
+    folding mid-swing; the hip angle at the strike from the swing foot on the ground (bisection)."""
+    from ..model.contact import relabel
+
+    m, M, c = problem.model, problem.M, problem.c
+    lt, lf = m.params.links[0].length, m.params.links[1].length
+    thm = math.asin(min(0.9, L / (2 * (lt + lf))))
+    knee, lean = 0.15, 0.1
+    q = np.zeros(5)
+    q[1], q[3] = -knee, knee
+    q[0] = thm - c[1] * q[1]
+    q[4] = lean - (q[0] + q[1])
+
+    def h(q3):
+        q[2] = q3
+        return float(m.foot_position(q)[1])
+
+    lo, hi = math.pi - 1.5, math.pi - 1e-3    # the swing foot ahead: hip angle below pi (pi: the feet together)
+    for _ in range(80):                  # bisection on the swing-foot height (bounded)
+        mid = 0.5 * (lo + hi)
+        if h(mid) * h(hi) <= 0:
+            lo = mid
+        else:
+            hi = mid
+    q[2] = 0.5 * (lo + hi)
+    q_p = relabel(m, q)
+    act = problem.act
+    A = np.array([np.linspace(q_p[j], q[j], M + 1) for j in act])
+    A[act.index(3), 1:M] += 0.6 * np.sin(np.pi * np.arange(1, M) / M)    # fold the swing knee mid-swing
+    return A, float(c @ q)
 
 
 def initial_guess(problem: GaitProblem) -> np.ndarray:
@@ -76,6 +118,15 @@ def initial_guess(problem: GaitProblem) -> np.ndarray:
         thm = math.asin(min(0.9, (0.5 if L is None else L) / (2 * leg)))
         A = np.linspace(math.pi + 2 * thm, math.pi - 2 * thm, M + 1)[None, :]
         return problem.pack(A, thm)
+    if spec.name == "three-link-walker":
+        leg = m.params.links[0].length
+        thm = math.asin(min(0.9, (0.5 if L is None else L) / (2 * leg)))
+        lean = 0.1                         # torso absolute angle q1 + q3 [rad], leaning forward
+        A = np.stack([np.linspace(math.pi + 2 * thm, math.pi - 2 * thm, M + 1),
+                      np.linspace(lean + thm, lean - thm, M + 1)])
+        return problem.pack(A, thm)
+    if spec.name in ("rabbit", "rabbit-hzd2003"):
+        return problem.pack(*_rabbit_guess(problem, 0.4 if L is None else L))
     from ..constraints import preset
 
     cs = preset("lagrange4")

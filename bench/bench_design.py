@@ -5,7 +5,9 @@ Two designs, each from the designer's default (deterministic) start, one start, 
 
 * compass gait with a hip torque, 0.3 m/s on flat ground (defaults: 50 N m, mu 0.8);
 * CTU 4-link (thesis coordinates, start from the thesis's posture (4.27) and its Lagrange
-  constraints (4.30)-(4.32)), 0.3 m/s, torque limit 5 N m.
+  constraints (4.30)-(4.32)), 0.3 m/s, torque limit 5 N m;
+* RABBIT with the parameters of Westervelt, Grizzle, Koditschek 2003 (Table I), 1.05 m/s, Bezier degree 6,
+  150 N m.
 
 The first call of each is "cold" (compiled kernels loaded, caches filled); the reported time is the
 median of ``--repeat`` warm calls. Baseline in the same run, for the compass gait: the same SLSQP
@@ -14,8 +16,8 @@ equalities; no shared evaluations), started from the restored feasible point lik
 Every design is checked: feasible, and one step of the full model from the designed fixed point
 returns to it (|x1 - x0| <= 1e-8).
 
-Targets (issue 9): CTU 4-link gait <= 5 s warm on one core. RABBIT (<= 30 s) and the 11-point CTU sweep
-(<= 60 s on 2 cores) are not benchmarked: RABBIT is not in underwalk.robots yet and ``--sweep`` is not built.
+Targets (issue 9): CTU 4-link gait <= 5 s warm on one core; RABBIT at 1.05 m/s <= 30 s warm. The 11-point CTU
+sweep (<= 60 s on 2 cores) is not benchmarked: ``--sweep`` is not built.
 
 Run: ``python bench/bench_design.py [--repeat 3] [--json]``. Always exits 0; a missed target prints MISS.
 """
@@ -33,6 +35,7 @@ import time
 import numpy as np
 
 TARGET_CTU_S = 5.0
+TARGET_RABBIT_S = 30.0
 
 
 def _pin_one_core() -> str:
@@ -51,8 +54,9 @@ def _check_periodic(res) -> float:
 
     p = res.problem
     ctl = VirtualConstraintController(p.model, res.constraint_set(), Gains.poles(40.0, 1.0, k=p.k), phase=p.c)
+    # check_stance off: hybrid.walk's stance-force check is chain-only (wrong on the RABBIT tree)
     wk = Walker(p.model, ctl, StopRule(strike_distance=p.limits.strike_distance, scuff="ignore", q1_reverse=False),
-                Settings(rtol=1e-10, atol=1e-10, max_step=5e-3), slope=p.targets.slope, t_max=3.0)
+                Settings(rtol=1e-10, atol=1e-10, max_step=5e-3), slope=p.targets.slope, t_max=3.0, check_stance=False)
     q0, dq0 = res.fixed_point()
     w = wk.run(q0, dq0, 1)
     s = w.steps[0]
@@ -98,7 +102,8 @@ def main(argv=None) -> int:
     pin = _pin_one_core()
     from underwalk.design import Limits, design_gait
 
-    cases = {"compass-gait": dict(speed=0.3), "four-link-ctu": dict(speed=0.3, limits=Limits(max_torque=5.0))}
+    cases = {"compass-gait": dict(speed=0.3), "four-link-ctu": dict(speed=0.3, limits=Limits(max_torque=5.0)),
+             "rabbit-hzd2003": dict(speed=1.05, degree=6, limits=Limits(max_torque=150.0))}
     rows = {}
     for robot, kw in cases.items():
         t0 = time.perf_counter()
@@ -116,9 +121,13 @@ def main(argv=None) -> int:
     ctu = rows["four-link-ctu"]
     ok = ctu["status"] in ("optimal", "feasible") and ctu["periodicity"] <= 1e-8
     verdict = "PASS" if ok and ctu["warm_s"] <= TARGET_CTU_S else "MISS"
+    rab = rows["rabbit-hzd2003"]
+    rok = rab["status"] in ("optimal", "feasible") and rab["periodicity"] <= 1e-8
+    verdict_rabbit = "PASS" if rok and rab["warm_s"] <= TARGET_RABBIT_S else "MISS"
     out = {"machine": platform.platform(), "python": sys.version.split()[0], "cpu": pin, "rows": rows,
            "baseline_compass_scipy_fd": {"time_s": base_t, "iterations": base_it, "cost": base_cost},
-           "target_ctu_s": TARGET_CTU_S, "verdict_ctu": verdict}
+           "target_ctu_s": TARGET_CTU_S, "verdict_ctu": verdict, "target_rabbit_s": TARGET_RABBIT_S,
+           "verdict_rabbit": verdict_rabbit}
     if args.json:
         print(json.dumps(out))
         return 0
@@ -134,7 +143,9 @@ def main(argv=None) -> int:
     print(f"  underwalk (one pass of nx + 1 evaluations for all Jacobians): {base_t / max(cg['warm_s'], 1e-9):.1f}x"
           " the baseline's speed")
     print(f"target CTU 4-link <= {TARGET_CTU_S:g} s warm on one core: {verdict} ({ctu['warm_s']:.2f} s)")
-    print("not measured: RABBIT at 1.05 m/s (robot absent), 11-point CTU sweep (--sweep absent)")
+    print(f"target RABBIT (WGK 2003 parameters) at 1.05 m/s <= {TARGET_RABBIT_S:g} s warm: {verdict_rabbit}"
+          f" ({rab['warm_s']:.2f} s)")
+    print("not measured: the 11-point CTU sweep (--sweep is not built)")
     return 0
 
 

@@ -21,8 +21,7 @@ def _design(args) -> int:
     from ..walking import walker_from_scenario
 
     if args.robot not in ROBOTS:
-        raise ConfigError(f"ROBOT = {args.robot!r}: the designer knows {', '.join(ROBOTS)} (RABBIT and the three-link"
-                          " walker are not in underwalk.robots yet)")
+        raise ConfigError(f"ROBOT = {args.robot!r}: the designer knows {', '.join(ROBOTS)}")
     out = prepare_out_dir(args.out)
     lim = Limits()
     kw = {}
@@ -80,7 +79,7 @@ def register(sub) -> None:
                        " phase, impact invariant by construction, the periodic orbit from the 2-D hybrid zero dynamics,"
                        " J = (1/L) int |tau|^2 dt minimized by SLSQP under named constraints (docs/design.md). Writes"
                        " gait.toml (usable by 'underwalk walk' and 'underwalk gait') and figures.")
-    p.add_argument("robot", help="compass-gait or four-link-ctu")
+    p.add_argument("robot", help="compass-gait, four-link-ctu, three-link-walker, rabbit or rabbit-hzd2003")
     p.add_argument("--speed", type=float, required=True, help="target average speed [m/s]")
     p.add_argument("--step-length", type=float, default=None, help="target step length [m] (default: free)")
     p.add_argument("--max-torque", type=float, default=None, help="peak torque per joint [N m] (default 50)")

@@ -376,8 +376,10 @@ def simulate(method, x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd
     m = 2 * n
     nu = act.shape[0]
     ng = gk.shape[0]
-    T = np.empty(max_points)
-    X = np.empty((max_points, m))
+    # storage grows by doubling up to max_points (a short phase allocates little)
+    cap = min(max_points, 256)
+    T = np.empty(cap)
+    X = np.empty((cap, m))
     EC = np.zeros(max_events, dtype=np.int64)
     EG = np.zeros(max_events, dtype=np.int64)
     ET = np.zeros(max_events)
@@ -463,6 +465,16 @@ def simulate(method, x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd
         if npts >= max_points:
             status = ST_STEP_LIMIT
             break
+        if npts >= cap:
+            cap = min(max_points, 2 * cap)
+            T2 = np.empty(cap)
+            X2 = np.empty((cap, m))
+            for j in range(npts):
+                T2[j] = T[j]
+                for i in range(m):
+                    X2[j, i] = X[j, i]
+            T = T2
+            X = X2
         if t_max - t < h_min_abs:
             # what is left of the time limit is below the smallest step: the time limit is reached
             status = ST_TIME_LIMIT

@@ -271,3 +271,15 @@ def test_walkers_with_a_torso_are_designed_and_walk(robot, kw):
     # as for the compass gait: integration at rtol 1e-10 over one step, 100x headroom
     assert np.max(np.abs(np.r_[s.post_impact_q, s.post_impact_dq] - np.r_[q0, dq0])) <= 1e-8
     assert s.speed == pytest.approx(kw["speed"], rel=1e-7)
+
+
+def test_sweep_continues_from_the_neighbour(compass):
+    from underwalk.design import design_sweep
+
+    res = design_sweep("compass-gait", [0.3, 0.33], starts=1, progress=False)
+    assert [r.status for r in res] == ["optimal", "optimal"]
+    assert [r.orbit.speed for r in res] == pytest.approx([0.3, 0.33], rel=1e-7)
+    # the same problem as the module's design at 0.3 m/s: the same optimum (SLSQP ftol 1e-9 on the scaled cost)
+    assert res[0].orbit.cost == pytest.approx(compass.orbit.cost, rel=1e-6)
+    with pytest.raises(ParameterError, match="speeds"):
+        design_sweep("compass-gait", [])

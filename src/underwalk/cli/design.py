@@ -32,6 +32,10 @@ def _design(args) -> int:
             kw[key] = V.number(v, f"--{flag.replace('_', '-')}", lo=lo if lo is not None else -1.0,
                                lo_open=lo is not None, hi=1e6)
     lim = Limits(**{**vars(lim), **kw})
+    if args.sweep is not None:
+        return _sweep(args, lim, out)
+    if args.speed is None:
+        raise ConfigError("--speed is required (or --sweep speed=A:B:STEP)")
     res = design_gait(args.robot, speed=args.speed, step_length=args.step_length, limits=lim, degree=args.degree,
                       slope=args.slope, starts=args.starts, max_iter=args.max_iter,
                       progress=None if not args.quiet else False)
@@ -73,6 +77,71 @@ def _design(args) -> int:
     return 0 if math.isfinite(d["cost"]) else 1
 
 
+def _sweep(args, lim, out) -> int:
+    """``--sweep speed=A:B:STEP``: a gait library, sweep.csv, sweep.png and one gait file per feasible speed."""
+    from ..design.gaitfile import write_gait
+    from ..design.solve import design_sweep
+    from ..errors import ConfigError
+    from ..sim.io import atomic_write, to_jsonable
+    from .main import _values
+
+    key, _, rng = args.sweep.partition("=")
+    if key.strip() != "speed" or not rng:
+        raise ConfigError(f"--sweep {args.sweep!r}: give speed=A:B:STEP (m/s) or speed=V1,V2,...")
+    speeds = _values(rng, "--sweep speed")
+    if min(speeds) <= 0:
+        raise ConfigError(f"--sweep {args.sweep!r}: speeds must be > 0 m/s")
+    results = design_sweep(args.robot, speeds, step_length=args.step_length, limits=lim, degree=args.degree,
+                           slope=args.slope, starts=args.starts, max_iter=args.max_iter,
+                           progress=None if not args.quiet else False)
+    cols = ["speed", "status", "cost", "step_length", "period", "map_slope", "peak_torque", "solve_time_s",
+            "iterations", "blocking", "gait_file"]
+    rows, table = [",".join(cols)], []
+    for v, r in zip(speeds, results):
+        d = r.summary()
+        d["speed_target"] = v
+        d["gait_file"] = None
+        if r.feasible:
+            path = out / f"gait_v{v:.3f}.toml"
+            write_gait(r, path)
+            d["gait_file"] = str(path)
+        table.append(d)
+        rows.append(",".join(str(x) for x in (v, d["status"], f"{d['cost']:.8g}", f"{d['step_length']:.6g}",
+                                              f"{d['period']:.6g}", f"{d['map_slope']:.6g}",
+                                              f"{d['peak_torque']:.6g}", f"{d['solve_time_s']:.3f}",
+                                              d["iterations"], d["blocking"] or "", d["gait_file"] or "")))
+    atomic_write(out / "sweep.csv", "\n".join(rows) + "\n")
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6.4, 4.0), layout="constrained")
+    ax = fig.subplots()
+    ok = [d for d in table if d["status"] in ("optimal", "feasible")]
+    bad = [d for d in table if d["status"] not in ("optimal", "feasible")]
+    ax.plot([d["speed_target"] for d in ok], [d["cost"] for d in ok], "o-", color="k", label="designed")
+    for d in bad:
+        ax.axvline(d["speed_target"], color="r", lw=0.6, ls=":")
+    if bad:
+        ax.plot([], [], "r:", label="infeasible")
+    ax.set_xlabel("speed [m/s]")
+    ax.set_ylabel("J [N^2 m]")
+    ax.set_title(f"{args.robot}: cost against speed ({len(ok)} of {len(table)} feasible)", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.savefig(out / "sweep.png", dpi=110)
+    total = sum(d["solve_time_s"] for d in table)
+    if args.json:
+        print(json.dumps(to_jsonable({"robot": args.robot, "speeds": speeds, "feasible": len(ok),
+                                      "solve_time_s": total, "table": str(out / "sweep.csv"),
+                                      "plot": str(out / "sweep.png"),
+                                      "gaits": [{k: d[k] for k in ("speed_target", "status", "cost", "blocking",
+                                                                   "gait_file")} for d in table]})))
+    else:
+        for d in table:
+            print(f"  {d['speed_target']:.3f} m/s: {d['message']}")
+        print(f"{args.robot}: {len(ok)} of {len(table)} speeds feasible in {total:.1f} s; wrote {out / 'sweep.csv'},"
+              f" {out / 'sweep.png'}")
+    return 0 if ok else 1
+
+
 def register(sub) -> None:
     p = sub.add_parser("design", help="design a periodic gait by optimization (HZD, Bezier constraints)",
                        description="Design a periodic gait: Bezier virtual constraints of degree M in the normalized"
@@ -80,7 +149,10 @@ def register(sub) -> None:
                        " J = (1/L) int |tau|^2 dt minimized by SLSQP under named constraints (docs/design.md). Writes"
                        " gait.toml (usable by 'underwalk walk' and 'underwalk gait') and figures.")
     p.add_argument("robot", help="compass-gait, four-link-ctu, three-link-walker, rabbit or rabbit-hzd2003")
-    p.add_argument("--speed", type=float, required=True, help="target average speed [m/s]")
+    p.add_argument("--speed", type=float, default=None, help="target average speed [m/s]")
+    p.add_argument("--sweep", default=None, metavar="speed=A:B:STEP",
+                   help="a gait library over speeds (each warm-started from the previous): sweep.csv, sweep.png,"
+                   " gait_vSPEED.toml files")
     p.add_argument("--step-length", type=float, default=None, help="target step length [m] (default: free)")
     p.add_argument("--max-torque", type=float, default=None, help="peak torque per joint [N m] (default 50)")
     p.add_argument("--mu", type=float, default=None, help="friction coefficient (default 0.8)")

@@ -5,6 +5,7 @@ See docs/design.md. :func:`design_gait` returns a :class:`DesignResult`; :func:`
 """
 
 from .problem import GaitProblem, Limits, Orbit, RobotSpec, Targets
-from .solve import ROBOTS, DesignResult, design_gait
+from .solve import ROBOTS, DesignResult, design_gait, design_sweep
 
-__all__ = ["GaitProblem", "Limits", "Orbit", "RobotSpec", "Targets", "ROBOTS", "DesignResult", "design_gait"]
+__all__ = ["GaitProblem", "Limits", "Orbit", "RobotSpec", "Targets", "ROBOTS", "DesignResult", "design_gait",
+           "design_sweep"]

@@ -24,7 +24,7 @@ import numpy as np
 from ..errors import ParameterError
 from .problem import GaitProblem, Limits, RobotSpec, Targets
 
-__all__ = ["DesignResult", "design_gait", "robot_spec", "ROBOTS", "FEAS_TOL"]
+__all__ = ["DesignResult", "design_gait", "design_sweep", "robot_spec", "ROBOTS", "FEAS_TOL"]
 
 #: constraint values are scaled to O(1); a violation below this counts as satisfied (SLSQP's accuracy 1e-9)
 FEAS_TOL = 1e-6
@@ -466,3 +466,38 @@ def design_gait(robot: str = "compass-gait", *, speed: float, step_length: float
         if blocking == "torque":
             msg += f": peak torque {np.max(np.abs(o.tau)):.4g} N m needed, limit {problem.limits.max_torque:.4g} N m"
     return DesignResult(status, msg, blocking, problem, x, o, margins, dense, elapsed, total_iter, records)
+
+
+def design_sweep(robot: str, speeds, *, progress: bool | None = None, **kw) -> list[DesignResult]:
+    """A gait library: :func:`design_gait` at each speed, each start the previous feasible design (continuation).
+
+    Parameters
+    ----------
+    robot : str
+    speeds : sequence of float
+        Target speeds [m/s], in the order solved (1..200 of them).
+    **kw
+        As :func:`design_gait` (``starts`` applies to the first speed and to any speed whose warm
+        start fails; the others take one start from their neighbour).
+
+    Returns
+    -------
+    list of DesignResult, one per speed (infeasible ones included, with their blocking constraint).
+    """
+    speeds = [float(v) for v in speeds]
+    if not 1 <= len(speeds) <= 200:
+        raise ParameterError(f"{len(speeds)} speeds: give 1..200")
+    out, prev = [], None
+    starts = kw.pop("starts", 3)
+    for k, v in enumerate(speeds):
+        if progress or (progress is None and bool(getattr(sys.stderr, "isatty", lambda: False)())):
+            print(f"design sweep {robot}: speed {v:g} m/s ({k + 1}/{len(speeds)})", file=sys.stderr, flush=True)
+        res = None
+        if prev is not None:
+            res = design_gait(robot, speed=v, starts=1, x0=prev.x, progress=False, **kw)
+        if res is None or not res.feasible:
+            res = design_gait(robot, speed=v, starts=starts, progress=False, **kw)
+        out.append(res)
+        if res.feasible:
+            prev = res
+    return out

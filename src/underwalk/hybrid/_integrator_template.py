@@ -413,14 +413,14 @@ def simulate(method, x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd
     status = ST_RUNNING
     r = rhs(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[0])
     stats[0] += 1
-    finite0 = math.isfinite(r)
-    for i in range(m):
-        if not (math.isfinite(x[i]) and math.isfinite(K[0, i])):
-            finite0 = False     # e.g. dq = 1e308: the squared velocities overflow at once
-    if not finite0:
+    if not math.isfinite(r):
         return npts, T, X, ST_NON_FINITE, nev, EC, ET, EX, EG, stats
     if abs(r) < sing_tol:
         return npts, T, X, ST_SINGULAR, nev, EC, ET, EX, EG, stats
+    for i in range(m):
+        if not (math.isfinite(x[i]) and math.isfinite(K[0, i])):
+            # e.g. dq = 1e308: the squared velocities overflow at once
+            return npts, T, X, ST_NON_FINITE, nev, EC, ET, EX, EG, stats
     for gi in range(ng):
         g_old[gi] = guard_value(gi, x, pp, c, ground, gk, gp)
     # a start already past a guard that checks the start (e.g. the swing foot below the ground

@@ -235,7 +235,7 @@ def test_cli_design_json(tmp_path, capsys):
     assert d["speed"] == pytest.approx(0.3, rel=1e-6)
     assert d["walk"]["status"] == "completed"
     for name in ("gait.toml", "constraints.png", "torques.png", "ground.png", "clearance.png", "phase_portrait.png",
-                 "film.png"):
+                 "restricted_map.png", "film.png"):
         assert (tmp_path / name).stat().st_size > 0
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["plot_constraints", "plot_torques", "plot_ground", "plot_clearance", "design_figures"]
+__all__ = ["plot_constraints", "plot_torques", "plot_ground", "plot_clearance", "plot_restricted_map", "design_figures"]
 
 
 def _fig(figsize=(6.4, 4.0)):
@@ -100,15 +100,38 @@ def plot_clearance(result, orbit=None):
     return fig
 
 
+def plot_restricted_map(result, rmap=None):
+    """The restricted Poincare map ``z-_{k+1} = delta_zero^2 z-_k + b`` against the identity, with a cobweb."""
+    rm = rmap or result.restricted_map()
+    fig = _fig()
+    ax = fig.subplots()
+    zs = rm.z_star if rm.z_star is not None and rm.z_star > 0 else 1.0
+    z = np.linspace(0.0, 2.0 * zs, 50)
+    ax.plot(z, rm.slope * z + rm.b, color="k", label=f"z- -> {rm.slope:.4g} z- + {rm.b:.4g}")
+    ax.plot(z, z, color="0.6", lw=0.8, ls="--", label="identity")
+    zk = 1.8 * zs
+    for _ in range(12):                                   # cobweb from 1.8 z*: 12 steps toward the fixed point
+        zn = rm.slope * zk + rm.b
+        ax.plot([zk, zk, zn], [zk, zn, zn], color="C0", lw=0.7)
+        zk = zn
+    ax.plot([zs], [zs], "C3o", label=f"z* = {zs:.4g} rad^2/s^2")
+    ax.set_xlabel("z- = dtheta-^2 / 2, step k [rad^2/s^2]")
+    ax.set_ylabel("step k + 1")
+    ax.set_title("restricted Poincare map of the hybrid zero dynamics (analysis.hzd)", fontsize=9)
+    ax.legend(fontsize=8)
+    return fig
+
+
 def design_figures(result, out_dir, walk=None, dpi: int = 110) -> list:
     """Write constraints, torques, ground, clearance, phase portrait (and film strip of ``walk``) PNGs."""
     from pathlib import Path
 
     out = Path(out_dir)
     o = _dense(result)
+    rm = result.restricted_map()
     figs = {"constraints.png": plot_constraints(result, o), "torques.png": plot_torques(result, o),
             "ground.png": plot_ground(result, o), "clearance.png": plot_clearance(result, o),
-            "phase_portrait.png": result.restricted_map().plot()}
+            "phase_portrait.png": rm.plot(), "restricted_map.png": plot_restricted_map(result, rm)}
     if walk is not None:
         strip = walk.plot("film")
         figs["film.png"] = getattr(strip, "figure", strip)     # walk_strip returns its Axes

@@ -126,7 +126,9 @@ def gait_to_scenario(data: dict, src: str = "<memory>") -> dict:
         omega = V.number(walk.get("omega", 40.0), f"{src}: gait.walk.omega", lo=0.0, lo_open=True, hi=1e4,
                          unit="rad/s")
         steps = V.integer(walk.get("steps", 10), f"{src}: gait.walk.steps", lo=1, hi=1_000_000)
-        period = float(g.get("result", {}).get("period", 1.0)) if isinstance(g.get("result"), dict) else 1.0
+        res = g.get("result", {})
+        period = V.number(res.get("period", 1.0), f"{src}: gait.result.period", lo=0.0, lo_open=True, unit="s") \
+            if isinstance(res, dict) else 1.0
     except ConfigError:
         raise
     except UnderwalkError as exc:

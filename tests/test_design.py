@@ -283,3 +283,15 @@ def test_sweep_continues_from_the_neighbour(compass):
     assert res[0].orbit.cost == pytest.approx(compass.orbit.cost, rel=1e-6)
     with pytest.raises(ParameterError, match="speeds"):
         design_sweep("compass-gait", [])
+
+
+def test_each_objective_is_best_at_its_own_cost(compass):
+    # optimality from the same start: the torque design has the lower J, the cost-of-transport design the lower CoT
+    # (strictly: a local optimum of one objective is not one of the other; 1e-6 relative covers SLSQP's ftol)
+    cot = design_gait("compass-gait", speed=0.3, starts=1, progress=False, objective="cot")
+    assert cot.feasible, cot.message
+    assert compass.orbit.cost <= cot.orbit.cost * (1 + 1e-6)
+    assert cot.orbit.cot <= compass.orbit.cot * (1 + 1e-6)
+    assert cot.orbit.cot < compass.orbit.cot and compass.orbit.cost < cot.orbit.cost
+    with pytest.raises(ParameterError, match="objective"):
+        design_gait("compass-gait", speed=0.3, objective="energy")

@@ -38,7 +38,7 @@ def _design(args) -> int:
         raise ConfigError("--speed is required (or --sweep speed=A:B:STEP)")
     res = design_gait(args.robot, speed=args.speed, step_length=args.step_length, limits=lim, degree=args.degree,
                       slope=args.slope, starts=args.starts, max_iter=args.max_iter,
-                      progress=None if not args.quiet else False)
+                      progress=None if not args.quiet else False, objective=args.cost)
     files = []
     gait_file = out / "gait.toml"
     d = res.summary()
@@ -56,7 +56,8 @@ def _design(args) -> int:
     d["files"] = files
     d["starts"] = res.starts
     if args.json:
-        keep = ("status", "message", "blocking", "cost", "speed", "step_length", "period", "margins", "solve_time_s",
+        keep = ("status", "message", "blocking", "objective", "cost", "cost_of_transport", "speed", "step_length",
+                "period", "margins", "solve_time_s",
                 "iterations", "gait_file", "map_slope", "peak_torque", "walk", "files")
         print(json.dumps(to_jsonable({k: d[k] for k in keep if k in d})))
     else:
@@ -93,7 +94,7 @@ def _sweep(args, lim, out) -> int:
         raise ConfigError(f"--sweep {args.sweep!r}: speeds must be > 0 m/s")
     results = design_sweep(args.robot, speeds, step_length=args.step_length, limits=lim, degree=args.degree,
                            slope=args.slope, starts=args.starts, max_iter=args.max_iter,
-                           progress=None if not args.quiet else False)
+                           progress=None if not args.quiet else False, objective=args.cost)
     cols = ["speed", "status", "cost", "step_length", "period", "map_slope", "peak_torque", "solve_time_s",
             "iterations", "blocking", "gait_file"]
     rows, table = [",".join(cols)], []
@@ -158,6 +159,8 @@ def register(sub) -> None:
     p.add_argument("--mu", type=float, default=None, help="friction coefficient (default 0.8)")
     p.add_argument("--clearance", type=float, default=None, help="mid-swing foot clearance [m] (default 0.01)")
     p.add_argument("--knee-limit", type=float, default=None, help="knee hyperextension allowed [rad] (default 0)")
+    p.add_argument("--cost", choices=("torque", "cot"), default="torque",
+                   help="objective: torque (J = int |tau|^2 dt / L, N^2 m; default) or cot (mechanical cost of transport)")
     p.add_argument("--degree", type=int, default=5, help="Bezier degree M (default 5)")
     p.add_argument("--slope", type=float, default=0.0, help="ground slope [rad] (default 0)")
     p.add_argument("--starts", type=int, default=3, help="optimizer starts (default 3)")

@@ -35,7 +35,8 @@ Along the orbit ``dtheta = sqrt(2 z)``, ``ddtheta = -(beta dtheta^2 + gamma) / a
 ``tau = B^-1 (D ddq + C dq + G)`` (actuated rows), the stance ground reaction
 from Newton on the centre of mass (:func:`~underwalk.model.contact.ground_reaction_along`),
 the step time ``T = int dtheta / dtheta_dot`` and the cost
-``J = (1 / L) int |tau|^2 dt`` [N^2 m] (WGK 2003, eq. (73)).
+``J = (1 / L) int |tau|^2 dt`` [N^2 m] (WGK 2003, eq. (73)); or (``objective="cot"``) the mechanical
+cost of transport ``int sum_a |tau_a dq_a| dt / (M g L)``, ``|P|`` smoothed as ``sqrt(P^2 + (0.01 W)^2)``.
 
 All integrals in ``theta`` are Clenshaw-Curtis on ``N + 1`` Chebyshev points of
 ``s`` (cumulative integration by the Chebyshev interpolant; spectral accuracy for
@@ -218,6 +219,8 @@ class Orbit:
     ok: bool
     constraints: dict
     equalities: dict
+    cot: float = math.nan
+    objective: float = math.nan
 
 
 class GaitProblem:
@@ -239,7 +242,7 @@ class GaitProblem:
     """
 
     def __init__(self, model, spec: RobotSpec, targets: Targets, limits: Limits, degree: int = 5, c=None,
-                 nodes: int = 32):
+                 nodes: int = 32, objective: str = "torque"):
         if isinstance(degree, bool) or not isinstance(degree, int) or not 3 <= degree <= 12:
             raise ParameterError(f"degree = {degree!r}: an int in 3..12 (--degree)")
         if isinstance(nodes, bool) or not isinstance(nodes, int) or not 8 <= nodes <= 2000:
@@ -263,6 +266,10 @@ class GaitProblem:
         p = model.p
         self.weight = float(np.sum(p[n:2 * n]) * p[4 * n])
         self.nx = self.k * (degree - 1) + 1
+        if objective not in ("torque", "cot"):
+            raise ParameterError(f"objective = {objective!r}: 'torque' (J = int |tau|^2 dt / L) or 'cot'"
+                                 " (mechanical cost of transport)")
+        self.objective = objective
 
     # ------------------------------------------------------------------ parameterization
 
@@ -370,6 +377,10 @@ class GaitProblem:
         L = float(ahead[-1])
         speed = L / T if T > 0 else 0.0
         cost = float(w @ (np.sum(tau ** 2, axis=0) * dtds)) / L if L > 0 else math.inf
+        # mechanical cost of transport int sum |tau_a dq_a| dt / (M g L), |P| smoothed as sqrt(P^2 + (0.01 W)^2)
+        power = tau * dq[act]
+        cot = float(w @ (np.sum(np.sqrt(power ** 2 + 1e-4), axis=0) * dtds)) / (self.weight * L) if L > 0 \
+            else math.inf
         rate_m = dth[-1]
         imp = res.impulse * rate_m                 # impulse and lift-off scale with the pre-impact rate
         lift = res.lift_off_velocity_ground * rate_m
@@ -412,7 +423,8 @@ class GaitProblem:
         if tg.step_length is not None:
             eqs["step_length"] = np.array([(L - tg.step_length) / 0.05])
         return Orbit(A, th_p, th_m, delta, float(dz2), float(zeta_star), s, theta, q, dq, ddq, dth, alpha, V, tau,
-                     force, foot, height, imp, lift, q_p, dq_p * rate_m, L, T, speed, cost, ok, cons, eqs)
+                     force, foot, height, imp, lift, q_p, dq_p * rate_m, L, T, speed, cost, ok, cons, eqs,
+                     cot, cost if self.objective == "torque" else cot)
 
     def dense(self, nodes: int) -> tuple:
         """Bases for :meth:`orbit` on a finer Chebyshev grid (``orbit(x, problem.dense(257))``)."""

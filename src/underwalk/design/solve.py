@@ -205,7 +205,8 @@ class DesignResult:
     def summary(self) -> dict:
         o = self.orbit
         return {"status": self.status, "message": self.message, "blocking": self.blocking,
-                "robot": self.problem.spec.name, "cost": float(o.cost), "speed": float(o.speed),
+                "robot": self.problem.spec.name, "objective": self.problem.objective, "cost": float(o.cost),
+                "cost_of_transport": float(o.cot), "speed": float(o.speed),
                 "step_length": float(o.step_length), "period": float(o.period), "map_slope": float(o.delta_zero2),
                 "peak_torque": float(np.max(np.abs(o.tau))), "margins": {k: float(v) for k, v in self.margins.items()},
                 "dense_margins": {k: float(v) for k, v in self.dense_margins.items()},
@@ -231,7 +232,7 @@ class _Evaluator:
         if self._x is None or not np.array_equal(x, self._x):
             try:
                 o = self.p.orbit(x)
-                f = o.cost / self.cs if math.isfinite(o.cost) and o.ok else 1e3
+                f = o.objective / self.cs if math.isfinite(o.objective) and o.ok else 1e3
                 g = np.concatenate([v.ravel() for k, v in o.constraints.items() if k not in self.drop]
                                    + [np.zeros(0)]) - GRID_MARGIN
                 h = np.concatenate([v.ravel() for k, v in o.equalities.items() if k not in self.drop] + [np.zeros(0)])
@@ -333,7 +334,7 @@ def _diagnose(problem: GaitProblem, x, bounds, cost_scale: float, orbit, max_gro
 def design_gait(robot: str = "compass-gait", *, speed: float, step_length: float | None = None,
                 limits: Limits | None = None, degree: int = 5, slope: float = 0.0, c=None, starts: int = 3,
                 max_iter: int = 150, nodes: int = 32, seed: int = 0, progress: bool | None = None,
-                x0=None) -> DesignResult:
+                x0=None, objective: str = "torque") -> DesignResult:
     """Design a periodic gait: minimize ``J = (1/L) int |tau|^2 dt`` over impact-invariant Bezier constraints.
 
     Parameters
@@ -364,6 +365,8 @@ def design_gait(robot: str = "compass-gait", *, speed: float, step_length: float
         One stderr line per iteration (default: when stderr is a terminal).
     x0 : array_like, optional
         A start of your own (a previous design's ``x``); replaces the reference start.
+    objective : str
+        ``torque`` (default: ``J = (1/L) int |tau|^2 dt`` [N^2 m]) or ``cot`` (mechanical cost of transport).
 
     Returns
     -------
@@ -387,7 +390,8 @@ def design_gait(robot: str = "compass-gait", *, speed: float, step_length: float
         raise ParameterError(f"map slope bounds [{limits.min_map_slope}, {limits.max_map_slope}]: need 0 <= min < max <= 1")
     model, spec = robot_spec(robot)
     problem = GaitProblem(model, spec, Targets(float(speed), None if step_length is None else float(step_length),
-                                               float(slope)), limits, degree=degree, c=c, nodes=nodes)
+                                               float(slope)), limits, degree=degree, c=c, nodes=nodes,
+                          objective=objective)
     if progress is None:
         progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
     base = initial_guess(problem) if x0 is None else np.asarray(x0, dtype=float).reshape(-1)
@@ -396,8 +400,8 @@ def design_gait(robot: str = "compass-gait", *, speed: float, step_length: float
     bounds = [(a, b) for a, b in zip(np.r_[base[:-1] - 1.5, 0.02], np.r_[base[:-1] + 1.5, 1.2])]
     o0 = problem.orbit(base)
     cost_scale = max(1.0, (problem.weight * 0.1) ** 2)
-    if o0.ok and math.isfinite(o0.cost) and o0.cost > 0:
-        cost_scale = o0.cost
+    if o0.ok and math.isfinite(o0.objective) and o0.objective > 0:
+        cost_scale = o0.objective
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
     best = None            # (rank, x)
@@ -435,7 +439,7 @@ def design_gait(robot: str = "compass-gait", *, speed: float, step_length: float
         ok = viol <= FEAS_TOL and o.ok
         records.append({"start": k + 1, "success": bool(r.success), "message": str(r.message), "iterations": int(r.nit),
                         "cost": float(o.cost), "max_violation": viol, "worst": name})
-        rank = (0 if ok else 1, o.cost if ok else viol)
+        rank = (0 if ok else 1, o.objective if ok else viol)
         if best is None or rank < best[0]:
             best = (rank, r.x.copy(), bool(r.success), o)
     elapsed = time.perf_counter() - t0

@@ -51,7 +51,7 @@ def _design(args) -> int:
             walk = setup.run()
             d["walk"] = {"status": walk.status, "steps_completed": walk.steps_completed,
                          "steps_requested": walk.steps_requested}
-        files += design_figures(res, out, walk=walk)
+        files += design_figures(res, out, walk=walk, animation=args.animation)
     d["gait_file"] = str(gait_file) if res.feasible else None
     d["files"] = files
     d["starts"] = res.starts
@@ -166,6 +166,7 @@ def register(sub) -> None:
     p.add_argument("--starts", type=int, default=3, help="optimizer starts (default 3)")
     p.add_argument("--max-iter", type=int, default=150, help="SLSQP iterations per start (default 150)")
     p.add_argument("--film-steps", type=int, default=10, help="steps walked in the full model for film.png (0: none)")
+    p.add_argument("--animation", action="store_true", help="also walk.gif of the --film-steps steps (slower)")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.add_argument("--json", action="store_true", help="print the result as one JSON line")
     p.add_argument("--out", required=True, help="directory for gait.toml and the figures")

@@ -122,8 +122,9 @@ def plot_restricted_map(result, rmap=None):
     return fig
 
 
-def design_figures(result, out_dir, walk=None, dpi: int = 110) -> list:
-    """Write constraints, torques, ground, clearance, phase portrait (and film strip of ``walk``) PNGs."""
+def design_figures(result, out_dir, walk=None, dpi: int = 110, animation: bool = False) -> list:
+    """Write constraints, torques, ground, clearance, phase portrait, restricted map (and the film strip of
+    ``walk``, and with ``animation`` its GIF, ``walk.gif``, by ``viz.walk.animate_walk``)."""
     from pathlib import Path
 
     out = Path(out_dir)
@@ -139,4 +140,13 @@ def design_figures(result, out_dir, walk=None, dpi: int = 110) -> list:
     for name, fig in figs.items():
         fig.savefig(out / name, dpi=dpi)
         paths.append(str(out / name))
+    if walk is not None and animation:
+        import sys
+
+        from ..viz.walk import animate_walk
+
+        try:
+            paths.append(str(animate_walk(walk, out / "walk.gif", max_frames=200)))
+        except (ValueError, OSError, RuntimeError) as exc:   # the gait and the other figures stand without it
+            print(f"underwalk design: walk.gif was not written: {type(exc).__name__}: {exc}", file=sys.stderr)
     return paths

@@ -19,7 +19,7 @@ import underwalk as uw
 from underwalk import constraints as C
 from underwalk.control import Passive, PythonController, VirtualConstraintController
 from underwalk.hybrid import PhaseSimulator, Settings
-from underwalk.hybrid.walk import Walker, ground_reaction_along, walk
+from underwalk.hybrid.walk import Walker, walk
 from underwalk.model import contact
 from underwalk.scenario import load_scenario
 from underwalk.sim import Gains, StopRule
@@ -133,7 +133,7 @@ def test_ground_reaction_along_matches_per_state(ctu):
     dq = rng.normal(0, 2, (4, 7))
     tau = rng.normal(0, 5, (3, 7))
     ddq = np.stack([ctu.forward_dynamics(q[:, j], dq[:, j], tau[:, j]) for j in range(7)], axis=1)
-    F = ground_reaction_along(ctu, q, dq, ddq, slope=0.1)
+    F = contact.ground_reaction_along(ctu, q, dq, ddq, slope=0.1)
     for j in range(7):
         ref = contact.ground_reaction(ctu, q[:, j], dq[:, j], tau[:, j], slope=0.1)
         # the same Newton-Euler sum in another order: round-off of the 100 N scale
@@ -289,3 +289,17 @@ def test_overflowing_start_ends_at_once(cg):
     assert run.status == "diverged" and run.code == 9
     w = walk(cg, Passive(cg), [0.0, math.pi], [1e308, 0.0], stop=CG_STOP, steps=2, mu=1.0)
     assert w.status == "diverged" and "non-finite" in w.message
+
+
+def test_three_link_walker_scenario_walks_its_book_gait():
+    # the book's example (Westervelt et al. 2007) through the scenario file: steps switch at q1 = pi/8 with both
+    # feet down, so every step is exactly 2 r sin(pi/8) long (r = 1; to the event location's 1e-12 rad), the
+    # stance is valid with mu = 1 (the tree's ground reaction), and the pre-impact stance velocity settles
+    # within 0.5 % of the demo's 1.55 rad/s (the book's controller differs: PD here, finite-time there)
+    res = walker_from_scenario(load_scenario("three-link-walker"), steps=12).run()
+    assert res.status == "completed", res.message
+    for s in res.steps:
+        assert abs(s.step_length - 2 * math.sin(math.pi / 8)) < 1e-9
+        assert s.min_normal_force > 0 and s.max_friction_ratio < 1.0
+    assert abs(res.steps[-1].pre_impact_dq[0] - 1.55) < 0.005 * 1.55
+    assert 1.0 < res.steps[-1].duration < 1.3

@@ -115,7 +115,8 @@ _SCHEMA = {
     "target": {"end": _vec},
     # walking (underwalk walk / gait): the ground and the number of steps
     "ground": {"slope": _num(lo=-1.5, hi=1.5, unit="rad"), "mu": _num(lo=0.0, lo_open=True)},
-    "walk": {"steps": lambda w, v: V.integer(v, w, lo=1, hi=1_000_000), "check_stance": lambda w, v: V.flag(v, w)},
+    "walk": {"steps": lambda w, v: V.integer(v, w, lo=1, hi=1_000_000), "check_stance": lambda w, v: V.flag(v, w),
+             "switch": lambda w, v: V.choice(v, w, ("foot_strike", "phase_end"))},
     # the sampled-data loop with sensors, actuators and model error (underwalk.hybrid.sampled, docs/realloop.md)
     "realloop": REALLOOP_KEYS,
     # the Acrobot-embedding controller (method = "embedding"), see underwalk.embedding

@@ -86,7 +86,8 @@ def walker_from_scenario(sc, *, steps: int | None = None, slope: float | None = 
             plant, phase = realloop_phase(d.get("realloop", {}), model, controller, stop, settings, slope, realloop,
                                           source=src)
         walker = Walker(plant, controller, stop, settings, slope=slope, mu=mu, t_max=float(run["t_max"]),
-                        check_stance=bool(wk.get("check_stance", True)), phase=phase)
+                        check_stance=bool(wk.get("check_stance", True)), phase=phase,
+                        switch=wk.get("switch", "foot_strike"))
     except ConfigError:
         raise
     except UnderwalkError as exc:

@@ -28,39 +28,7 @@ from ..model.dynamics import _vec
 from .guards import stop_guards
 from .phase import PhaseSimulator, Settings, phase_message
 
-__all__ = ["Walker", "WalkStep", "WalkResult", "walk", "ground_reaction_along"]
-
-
-def _reaction_weights(model):
-    """Constants of :func:`ground_reaction_along`: chain order, link weights, total weight."""
-    params = model.params
-    L = np.array([lk.length for lk in params.links])
-    m = np.array([lk.mass for lk in params.links])
-    c = np.array([lk.com for lk in params.links])
-    inv = np.argsort(np.asarray(model.coords.order))   # chain index j -> robot index: theta[j] = q[inv[j]]
-    # sum_i m_i a_ci = sum_k (l_k sum_{i>k} m_i + m_k c_k) (d^2 e_k / dt^2): the weight of each link's e_k
-    tail = np.cumsum(m[::-1])[::-1]
-    return inv, L * (tail - m) + m * c, float(m.sum() * params.gravity)
-
-
-def ground_reaction_along(model, q, dq, ddq, slope: float = 0.0, _weights=None) -> np.ndarray:
-    """Stance-foot ground reaction ``(tangential, normal)`` (2, N) [N] at N states at once.
-
-    Newton: ``F = M (a_G + g e_y)`` with the centre-of-mass acceleration from the chain
-    kinematics (the vectorized form of :func:`underwalk.model.contact.ground_reaction`).
-    q, dq, ddq: (n, N) robot coordinates.
-    """
-    inv, w, weight = _weights or _reaction_weights(model)
-    phi = np.cumsum(q[inv], axis=0)
-    dphi = np.cumsum(dq[inv], axis=0)
-    ddphi = np.cumsum(ddq[inv], axis=0)
-    s, co = np.sin(phi), np.cos(phi)
-    dphi2 = dphi * dphi
-    # d^2 e_k/dt^2 with e = (sin, cos): (cos ddphi - sin dphi^2, -sin ddphi - cos dphi^2)
-    Fx = w @ (co * ddphi - s * dphi2)
-    Fy = w @ (-s * ddphi - co * dphi2) + weight
-    cg, sg = math.cos(slope), math.sin(slope)
-    return np.stack((Fx * cg - Fy * sg, Fx * sg + Fy * cg))
+__all__ = ["Walker", "WalkStep", "WalkResult", "walk"]
 
 
 @dataclass(frozen=True)
@@ -228,6 +196,11 @@ class Walker:
         Time limit of one step [s].
     check_stance : bool
         Judge the stance ground reaction (``lift_off``, ``slip``).
+    switch : {"foot_strike", "phase_end"}
+        What ends a step and triggers the impact: the swing foot striking the ground
+        (the default), or the phase variable reaching ``stop.phase_end`` (walkers whose
+        gait is designed with both feet on the ground at that phase, e.g. the three-link
+        walker of Westervelt et al. 2007, whose swing foot may graze the ground mid-step).
     phase : object, optional
         What runs each step's continuous phase: anything with
         ``run(q0, dq0, t_max, t0) -> PhaseRun`` (default: a :class:`PhaseSimulator`
@@ -236,9 +209,16 @@ class Walker:
     """
 
     def __init__(self, plant, controller, stop, settings: Settings | None = None, *, slope: float = 0.0,
-                 mu: float = math.inf, t_max: float = 2.0, check_stance: bool = True, phase=None):
-        if not stop.foot_strike:
-            raise ParameterError("walking needs stop.foot_strike = true (each step ends at a foot strike)")
+                 mu: float = math.inf, t_max: float = 2.0, check_stance: bool = True, phase=None,
+                 switch: str = "foot_strike"):
+        if switch not in ("foot_strike", "phase_end"):
+            raise ParameterError(f"switch = {switch!r}: 'foot_strike' or 'phase_end' (what ends a step)")
+        if switch == "foot_strike" and not stop.foot_strike:
+            raise ParameterError("walking needs stop.foot_strike = true (each step ends at a foot strike),"
+                                 " or switch = 'phase_end' with stop.phase_end")
+        if switch == "phase_end" and stop.phase_end is None:
+            raise ParameterError("switch = 'phase_end' needs stop.phase_end (the phase at which the step ends)")
+        self.switch = switch
         if not (mu > 0):
             raise ParameterError(f"mu = {mu!r}: the friction coefficient must be > 0 (inf: unlimited)")
         if not (math.isfinite(t_max) and t_max > 0):
@@ -252,7 +232,6 @@ class Walker:
         self.phase = phase if phase is not None else PhaseSimulator(plant, controller, stop_guards(plant, stop),
                                                                     self.settings, slope=slope)
         self.total_mass = float(sum(lk.mass for lk in plant.params.links))
-        self._weights = _reaction_weights(plant)
 
     def run(self, q0, dq0, steps: int) -> WalkResult:
         """Walk ``steps`` steps from ``(q0, dq0)`` (robot coordinates of the first stance leg)."""
@@ -276,7 +255,7 @@ class Walker:
             fn_min, fr_max = math.nan, math.nan
             if self.check_stance and npts:
                 with np.errstate(all="ignore"):
-                    F = ground_reaction_along(model, run.x[:n], run.x[n:], run.ddq, self.slope, self._weights)
+                    F = contact.ground_reaction_along(model, run.x[:n], run.x[n:], run.ddq, self.slope)
                     ratio = np.abs(F[0]) / F[1]
                 # judged where the state is finite: a phase that diverged ends with its own status
                 ok = np.isfinite(F).all(axis=0)
@@ -311,7 +290,8 @@ class Walker:
             pre_q = pre_dq = post_q = post_dq = imp = None
             loss = math.nan
             length = math.nan
-            if st == "foot_strike":
+            if st == self.switch:
+                st = "foot_strike"           # the step ended at its switching event: the impact follows
                 pre_q, pre_dq = xe[:n].copy(), xe[n:].copy()
                 sw = model.foot_position(pre_q)
                 length = float(sw[0] * cg - sw[1] * sg)
@@ -355,11 +335,12 @@ class Walker:
 
 
 def walk(plant, controller, q0, dq0, *, stop, steps: int = 10, settings: Settings | None = None,
-         slope: float = 0.0, mu: float = math.inf, t_max: float = 2.0, check_stance: bool = True) -> WalkResult:
+         slope: float = 0.0, mu: float = math.inf, t_max: float = 2.0, check_stance: bool = True,
+         switch: str = "foot_strike") -> WalkResult:
     """Walk ``steps`` steps from ``(q0, dq0)``: phases joined by impact and relabeling.
 
     Parameters as in :class:`Walker` (``stop``: a ``StopRule``). Returns a
     :class:`WalkResult` (always, with a status).
     """
     return Walker(plant, controller, stop, settings, slope=slope, mu=mu, t_max=t_max,
-                  check_stance=check_stance).run(q0, dq0, steps)
+                  check_stance=check_stance, switch=switch).run(q0, dq0, steps)

@@ -78,13 +78,39 @@ class Run:
         return self._cache["P"]
 
     def foot(self) -> np.ndarray:
-        """Swing-foot position at every sample, ``(2, N)`` [m]: the last joint position."""
-        return self.positions()[:, -1, :].T
+        """Swing-foot position at every sample, ``(2, N)`` [m] (the last joint of a chain, ``swing_row`` of a tree)."""
+        return self.positions()[:, swing_row(self.model), :].T
 
     def q_at(self, times) -> np.ndarray:
         """``q`` linearly interpolated at ``times`` (clipped to the run), ``(n, len(times))``."""
         times = np.clip(np.atleast_1d(np.asarray(times, dtype=float)), self.t[0], self.t[-1])
         return np.vstack([np.interp(times, self.t, row) for row in self.q])
+
+
+def swing_row(model) -> int:
+    """Row of ``joint_positions`` that is the swing foot (the last for a chain)."""
+    return int(getattr(model, "swing_row", -1))
+
+
+def layout(model):
+    """How to draw a posture: ``(path, extras)``.
+
+    ``path``: the rows of ``joint_positions`` from the stance foot to the swing foot (the two legs);
+    ``extras``: the other links as ``(proximal row, distal row)`` (a torso). A chain is all path.
+    """
+    segs = getattr(model, "segments", None)
+    if segs is None:
+        return None
+    segs = tuple(segs)
+    if segs == tuple((i, i + 1) for i in range(len(segs))):
+        return None
+    parent = {d: p for p, d in segs}
+    path = [swing_row(model)]
+    while path[-1] != 0:
+        path.append(parent[path[-1]])
+    path = path[::-1]
+    on = set(zip(path[:-1], path[1:]))
+    return path, [sg for sg in segs if sg not in on]
 
 
 def positions(model, q) -> np.ndarray:

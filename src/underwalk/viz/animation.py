@@ -12,7 +12,7 @@ from PIL import Image
 
 from ..errors import UnderwalkError
 from . import _style as st
-from ._data import as_run, positions
+from ._data import as_run, layout, positions
 from .stick import draw_ground, hip_index
 
 __all__ = ["animate", "AnimationWriterError"]
@@ -121,7 +121,11 @@ def animate(result, path, fps=30, duration=None, slowdown=20.0, dpi=80, figsize=
     P = positions(run.model, run.q_at(times))                 # (F, n+1, 2)
     foot = run.foot()                                         # (2, N), full resolution for the trace
     target = positions(run.model, run.target_end)[0] if run.target_end is not None else None
-    h = hip_index(run.n)
+    lay = layout(run.model)
+    if lay is not None:                                       # a tree: its two legs (the torso is not drawn here)
+        P = P[:, lay[0]]
+        target = None if target is None else target[lay[0]]
+    h = hip_index(P.shape[1] - 1)
     real = (run.t[-1] - run.t[0]) / max(n_frames / fps, 1e-12)
 
     pts = np.concatenate([P.reshape(-1, 2), foot.T] + ([target] if target is not None else []))

@@ -15,7 +15,8 @@ import numpy as np
 from matplotlib.lines import Line2D
 
 from . import _style as st
-from ._data import as_run, positions
+from ._data import as_run, positions, swing_row
+from ._data import layout as _layout
 
 __all__ = ["step_strip"]
 
@@ -26,9 +27,19 @@ def hip_index(n: int) -> int:
 
 
 def draw_posture(ax, P, dx=0.0, stance=st.STANCE, swing=st.SWING, lw=2.6, alpha=1.0, ls="-", zorder=3,
-                 joints=True):
-    """Draw one posture ``P`` ``(n+1, 2)`` shifted by ``dx`` along x; returns the two leg lines."""
+                 joints=True, layout=None):
+    """Draw one posture ``P`` ``(n+1, 2)`` shifted by ``dx`` along x; returns the two leg lines.
+
+    ``layout`` (:func:`underwalk.viz._data.layout`) for a tree: the legs along its path from the stance
+    foot to the swing foot, the other links (a torso) in grey.
+    """
     P = np.asarray(P, dtype=float)
+    if layout is not None:
+        path, extras = layout
+        for p0, p1 in extras:
+            ax.plot([P[p0, 0] + dx, P[p1, 0] + dx], [P[p0, 1], P[p1, 1]], color="0.35", lw=lw, alpha=alpha, ls=ls,
+                    zorder=zorder, solid_capstyle="round")
+        P = P[path]
     h = hip_index(P.shape[0] - 1)
     mk = dict(marker="o", ms=3.2 if joints else 0, mec="white", mew=0.6) if joints else {}
     a = ax.plot(P[: h + 1, 0] + dx, P[: h + 1, 1], color=stance, lw=lw, alpha=alpha, ls=ls, zorder=zorder,
@@ -129,6 +140,8 @@ def draw_steps(ax, runs, frames=8, overlay=False, colors=None, labels=None, trac
         swing = st.SWING if color is None else color
         tcolor = st.TRACE if color is None else color
         foot = run.foot()
+        lay = _layout(run.model)
+        sw = swing_row(run.model)
         drawn = [k for k, tk in enumerate(times) if run.t[0] - 1e-12 <= tk <= run.t[-1] + 1e-12]
         Pk = positions(run.model, run.q_at(times[drawn]))
         m = len(drawn)
@@ -139,19 +152,19 @@ def draw_steps(ax, runs, frames=8, overlay=False, colors=None, labels=None, trac
             if overlay:
                 a = 0.22 + 0.78 * (j + 1) / m    # older postures fainter
                 draw_posture(ax, P, 0.0, stance, swing, lw=2.0 if j < m - 1 else 2.8, alpha=a,
-                             zorder=3 + j / m, joints=(j == m - 1) or color is None)
+                             zorder=3 + j / m, joints=(j == m - 1) or color is None, layout=lay)
             else:
                 a = 1.0
                 if trace:
                     upto = run.t <= times[k] + 1e-12
                     penetration |= draw_trace(ax, foot[:, upto], dx, color=tcolor, below_color=below_color)
-                draw_posture(ax, P, dx, stance, swing, lw=2.6 if color is None else 2.2)
-            if P[-1, 1] < -st.GROUND_TOL:
+                draw_posture(ax, P, dx, stance, swing, lw=2.6 if color is None else 2.2, layout=lay)
+            if P[sw, 1] < -st.GROUND_TOL:
                 penetration = True
-                ax.plot(P[-1, 0] + dx, P[-1, 1], "o", color=below_color, ms=6, alpha=a, zorder=5)
+                ax.plot(P[sw, 0] + dx, P[sw, 1], "o", color=below_color, ms=6, alpha=a, zorder=5)
         if T is not None and drawn and drawn[-1] == len(times) - 1:
             draw_posture(ax, T, offsets[-1], target_color, target_color, lw=1.5, ls="--", zorder=6,
-                         joints=False)
+                         joints=False, layout=lay)
 
     pad = 0.08 * width
     x0, x1 = xmin + offsets[0] - pad, xmax + offsets[-1] + pad

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from . import _style as st
+from ._data import layout
 from .stick import draw_posture
 
 __all__ = ["walk_strip", "plot_limit_cycle", "plot_step_metrics", "animate_walk", "save_walk_figures", "plot_walk"]
@@ -40,13 +41,14 @@ def walk_strip(result, ax=None, frames_per_step: int = 4, max_steps: int = 12):
     """Film strip of the walk: ``frames_per_step`` postures of each of the first ``max_steps`` steps."""
     fig, ax = st.axes_or_new(ax, figsize=(10.0, 3.2))
     steps = np.unique(result.step)[:max_steps]
+    lay = layout(result.model)
     xs = []
     for k in steps:
         idx = np.flatnonzero(result.step == k)
         picks = idx[np.linspace(0, idx.size - 1, frames_per_step).round().astype(int)]
         for i, j in enumerate(picks):
             P = _world(result, j)
-            draw_posture(ax, P, alpha=0.35 + 0.65 * (i + 1) / frames_per_step, lw=2.0)
+            draw_posture(ax, P, alpha=0.35 + 0.65 * (i + 1) / frames_per_step, lw=2.0, layout=lay)
             xs.extend(P[:, 0])
     x0, x1 = min(xs) - 0.1, max(xs) + 0.1
     _ground(ax, result, x0, x1)
@@ -107,16 +109,22 @@ def animate_walk(result, path, fps: int = 20, max_frames: int = 400, dpi: int = 
     ax.set_xlim(x0, x1)
     ax.set_ylim(min(allP[..., 1].min(), -x1 * np.tan(result.slope)) - 0.1, y1)
     ax.set_aspect("equal")
-    lines = draw_posture(ax, allP[0])
+    lay = layout(result.model)
+    rows, extras = lay if lay is not None else (list(range(result.model.n + 1)), [])
+    lines = draw_posture(ax, allP[0][rows])
+    others = [ax.plot([], [], color="0.35", lw=2.6, solid_capstyle="round")[0] for _ in extras]
     txt = ax.text(0.01, 0.95, "", transform=ax.transAxes, va="top", fontsize=8)
-    h = max(1, (result.model.n) // 2)
+    h = max(1, (len(rows) - 1) // 2)
 
     def frame(i):
         P = allP[i]
-        lines[0].set_data(P[: h + 1, 0], P[: h + 1, 1])
-        lines[1].set_data(P[h:, 0], P[h:, 1])
+        L = P[rows]
+        lines[0].set_data(L[: h + 1, 0], L[: h + 1, 1])
+        lines[1].set_data(L[h:, 0], L[h:, 1])
+        for ln, (p0, p1) in zip(others, extras):
+            ln.set_data([P[p0, 0], P[p1, 0]], [P[p0, 1], P[p1, 1]])
         txt.set_text(f"t = {times[i]:.2f} s, step {int(result.step[idx[i]])}")
-        return (*lines, txt)
+        return (*lines, *others, txt)
 
     anim = manim.FuncAnimation(fig, frame, frames=nfr, blit=False)
     anim.save(str(path), writer=manim.PillowWriter(fps=fps), dpi=dpi)

@@ -94,7 +94,7 @@ def _sweep(args, lim, out) -> int:
         raise ConfigError(f"--sweep {args.sweep!r}: speeds must be > 0 m/s")
     results = design_sweep(args.robot, speeds, step_length=args.step_length, limits=lim, degree=args.degree,
                            slope=args.slope, starts=args.starts, max_iter=args.max_iter,
-                           progress=None if not args.quiet else False, objective=args.cost)
+                           progress=None if not args.quiet else False, objective=args.cost, workers=args.workers)
     cols = ["speed", "status", "cost", "step_length", "period", "map_slope", "peak_torque", "solve_time_s",
             "iterations", "blocking", "gait_file"]
     rows, table = [",".join(cols)], []
@@ -167,6 +167,7 @@ def register(sub) -> None:
     p.add_argument("--max-iter", type=int, default=150, help="SLSQP iterations per start (default 150)")
     p.add_argument("--film-steps", type=int, default=10, help="steps walked in the full model for film.png (0: none)")
     p.add_argument("--animation", action="store_true", help="also walk.gif of the --film-steps steps (slower)")
+    p.add_argument("--workers", type=int, default=1, help="--sweep: 1 or 2 processes (two continuation chains)")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.add_argument("--json", action="store_true", help="print the result as one JSON line")
     p.add_argument("--out", required=True, help="directory for gait.toml and the figures")

@@ -305,7 +305,7 @@ def _restore(ev: _Evaluator, x0, bounds, max_iter: int):
     return r.x, int(r.nfev)
 
 
-def _diagnose(problem: GaitProblem, x, bounds, cost_scale: float, orbit, max_groups: int = 8) -> list[str]:
+def _diagnose(problem: GaitProblem, x, bounds, cost_scale: float, orbit, max_groups: int = 5) -> list[str]:
     """Which constraint blocks: the groups violated or active at ``x`` whose removal lets the restoration succeed.
 
     Each candidate (at most ``max_groups``, the most violated first) is dropped in turn and the
@@ -472,30 +472,15 @@ def design_gait(robot: str = "compass-gait", *, speed: float, step_length: float
     return DesignResult(status, msg, blocking, problem, x, o, margins, dense, elapsed, total_iter, records)
 
 
-def design_sweep(robot: str, speeds, *, progress: bool | None = None, **kw) -> list[DesignResult]:
-    """A gait library: :func:`design_gait` at each speed, each start the previous feasible design (continuation).
-
-    Parameters
-    ----------
-    robot : str
-    speeds : sequence of float
-        Target speeds [m/s], in the order solved (1..200 of them).
-    **kw
-        As :func:`design_gait` (``starts`` applies to the first speed and to any speed whose warm
-        start fails; the others take one start from their neighbour).
-
-    Returns
-    -------
-    list of DesignResult, one per speed (infeasible ones included, with their blocking constraint).
-    """
-    speeds = [float(v) for v in speeds]
-    if not 1 <= len(speeds) <= 200:
-        raise ParameterError(f"{len(speeds)} speeds: give 1..200")
+def _chain(robot: str, speeds, starts: int, kw: dict, progress, label: str = "", x_start=None) -> list:
+    """Serial continuation over ``speeds``: each warm-started from the previous feasible design (the first
+    from ``x_start``), falling back to ``starts`` fresh starts."""
     out, prev = [], None
-    starts = kw.pop("starts", 3)
+    if x_start is not None:
+        prev = type("Start", (), {"x": np.asarray(x_start, float)})()
     for k, v in enumerate(speeds):
-        if progress or (progress is None and bool(getattr(sys.stderr, "isatty", lambda: False)())):
-            print(f"design sweep {robot}: speed {v:g} m/s ({k + 1}/{len(speeds)})", file=sys.stderr, flush=True)
+        if progress:
+            print(f"design sweep {robot}{label}: speed {v:g} m/s ({k + 1}/{len(speeds)})", file=sys.stderr, flush=True)
         res = None
         if prev is not None:
             res = design_gait(robot, speed=v, starts=1, x0=prev.x, progress=False, **kw)
@@ -505,3 +490,72 @@ def design_sweep(robot: str, speeds, *, progress: bool | None = None, **kw) -> l
         if res.feasible:
             prev = res
     return out
+
+
+def _chain_portable(args) -> list:
+    """A worker process's chain, returned as plain data (the models' compiled kernels do not pickle)."""
+    robot, speeds, starts, kw, x_start = args
+    return [{"x": r.x, "status": r.status, "message": r.message, "blocking": r.blocking, "margins": r.margins,
+             "dense_margins": r.dense_margins, "solve_time_s": r.solve_time_s, "iterations": r.iterations,
+             "starts": r.starts} for r in _chain(robot, speeds, starts, kw, False, x_start=x_start)]
+
+
+def _rebuild(robot: str, speed: float, kw: dict, d: dict) -> DesignResult:
+    model, spec = robot_spec(robot)
+    sl = kw.get("step_length")
+    problem = GaitProblem(model, spec, Targets(float(speed), None if sl is None else float(sl),
+                                               float(kw.get("slope", 0.0))), kw.get("limits") or Limits(),
+                          degree=kw.get("degree", 5), c=kw.get("c"), nodes=kw.get("nodes", 32),
+                          objective=kw.get("objective", "torque"))
+    return DesignResult(d["status"], d["message"], d["blocking"], problem, d["x"], problem.orbit(d["x"]),
+                        d["margins"], d["dense_margins"], d["solve_time_s"], d["iterations"], d["starts"])
+
+
+def design_sweep(robot: str, speeds, *, progress: bool | None = None, workers: int = 1, **kw) -> list[DesignResult]:
+    """A gait library: :func:`design_gait` at each speed by continuation, from the middle speed outward.
+
+    The middle speed is designed first (``starts`` starts); from it one chain goes up and one down,
+    each speed warm-started from its chain's previous feasible design (falling back to one fresh start
+    from the reference). With ``workers = 2`` the two chains run in two processes.
+
+    Parameters
+    ----------
+    robot : str
+    speeds : sequence of float
+        Target speeds [m/s] (1..200 of them).
+    workers : int
+        1 (serial) or 2 (the two chains in parallel).
+    **kw
+        As :func:`design_gait`.
+
+    Returns
+    -------
+    list of DesignResult, one per speed in the given order (infeasible ones with their blocking constraint).
+    """
+    from .. import _validate as V
+
+    speeds = [float(v) for v in speeds]
+    if not 1 <= len(speeds) <= 200:
+        raise ParameterError(f"{len(speeds)} speeds: give 1..200")
+    workers = V.integer(workers, "workers", lo=1, hi=2)
+    if progress is None:
+        progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
+    starts = kw.pop("starts", 3)
+    kw.pop("x0", None)
+    mid = len(speeds) // 2
+    first = _chain(robot, [speeds[mid]], starts, kw, progress, " (middle)")[0]
+    results = {mid: first}
+    x_start = first.x if first.feasible else None
+    up, down = list(range(mid + 1, len(speeds))), list(range(mid - 1, -1, -1))
+    chains = [c for c in (up, down) if c]
+    if workers == 2 and len(chains) == 2:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=2) as pool:
+            parts = list(pool.map(_chain_portable, [(robot, [speeds[i] for i in c], 1, kw, x_start) for c in chains]))
+        results.update({i: _rebuild(robot, speeds[i], kw, d) for c, part in zip(chains, parts) for i, d in zip(c, part)})
+    else:
+        for c, label in zip(chains, (" (up)", " (down)")):
+            for i, r in zip(c, _chain(robot, [speeds[i] for i in c], 1, kw, progress, label, x_start=x_start)):
+                results[i] = r
+    return [results[i] for i in range(len(speeds))]

@@ -16,8 +16,9 @@ equalities; no shared evaluations), started from the restored feasible point lik
 Every design is checked: feasible, and one step of the full model from the designed fixed point
 returns to it (|x1 - x0| <= 1e-8).
 
-Targets (issue 9): CTU 4-link gait <= 5 s warm on one core; RABBIT at 1.05 m/s <= 30 s warm. The 11-point CTU
-sweep (<= 60 s on 2 cores) is not benchmarked: ``--sweep`` is not built.
+Targets (issue 9): CTU 4-link gait <= 5 s warm on one core; RABBIT at 1.05 m/s <= 30 s warm; an 11-point CTU
+speed sweep (0.1 to 0.6 m/s, 5 N m, two continuation chains in two processes) <= 60 s wall on 2 cores (run
+after the one-core rows, with the affinity restored; ``--no-sweep`` skips it).
 
 Run: ``python bench/bench_design.py [--repeat 3] [--json]``. Always exits 0; a missed target prints MISS.
 """
@@ -36,6 +37,7 @@ import numpy as np
 
 TARGET_CTU_S = 5.0
 TARGET_RABBIT_S = 30.0
+TARGET_SWEEP_S = 60.0
 
 
 def _pin_one_core() -> str:
@@ -98,7 +100,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--no-sweep", action="store_true", help="skip the 11-point CTU sweep")
     args = ap.parse_args(argv)
+    cpus0 = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
     pin = _pin_one_core()
     from underwalk.design import Limits, design_gait
 
@@ -118,6 +122,17 @@ def main(argv=None) -> int:
                        "cold_s": cold, "warm_s": statistics.median(times), "periodicity": _check_periodic(res)}
     base_t, base_it, base_cost = _scipy_fd_baseline(design_gait("compass-gait", starts=1, progress=False,
                                                                 **cases["compass-gait"]))
+    sweep = None
+    if not args.no_sweep:
+        from underwalk.design import design_sweep
+
+        if cpus0 is not None:
+            os.sched_setaffinity(0, set(cpus0))
+        speeds = [round(0.1 + 0.05 * k, 10) for k in range(11)]
+        t0 = time.perf_counter()
+        res = design_sweep("four-link-ctu", speeds, starts=2, workers=2, progress=False, limits=Limits(max_torque=5.0))
+        sweep = {"wall_s": time.perf_counter() - t0, "feasible": sum(r.feasible for r in res), "points": len(res),
+                 "cpus": len(cpus0) if cpus0 else None}
     ctu = rows["four-link-ctu"]
     ok = ctu["status"] in ("optimal", "feasible") and ctu["periodicity"] <= 1e-8
     verdict = "PASS" if ok and ctu["warm_s"] <= TARGET_CTU_S else "MISS"
@@ -127,7 +142,8 @@ def main(argv=None) -> int:
     out = {"machine": platform.platform(), "python": sys.version.split()[0], "cpu": pin, "rows": rows,
            "baseline_compass_scipy_fd": {"time_s": base_t, "iterations": base_it, "cost": base_cost},
            "target_ctu_s": TARGET_CTU_S, "verdict_ctu": verdict, "target_rabbit_s": TARGET_RABBIT_S,
-           "verdict_rabbit": verdict_rabbit}
+           "verdict_rabbit": verdict_rabbit, "sweep": sweep,
+           "verdict_sweep": None if sweep is None else ("PASS" if sweep["wall_s"] <= TARGET_SWEEP_S else "MISS")}
     if args.json:
         print(json.dumps(out))
         return 0
@@ -145,7 +161,11 @@ def main(argv=None) -> int:
     print(f"target CTU 4-link <= {TARGET_CTU_S:g} s warm on one core: {verdict} ({ctu['warm_s']:.2f} s)")
     print(f"target RABBIT (WGK 2003 parameters) at 1.05 m/s <= {TARGET_RABBIT_S:g} s warm: {verdict_rabbit}"
           f" ({rab['warm_s']:.2f} s)")
-    print("not measured: the 11-point CTU sweep (--sweep is not built)")
+    if sweep is not None:
+        print(f"11-point CTU sweep 0.1..0.6 m/s, 2 workers on {sweep['cpus']} cpus: {sweep['feasible']} of"
+              f" {sweep['points']} feasible, {sweep['wall_s']:.1f} s wall; target <= {TARGET_SWEEP_S:g} s:"
+              f" {out['verdict_sweep']}")
+    print(f"load average at the end: {os.getloadavg()[0]:.2f}" if hasattr(os, "getloadavg") else "")
     return 0
 
 

@@ -36,6 +36,13 @@ def _design(args) -> int:
         return _sweep(args, lim, out)
     if args.speed is None:
         raise ConfigError("--speed is required (or --sweep speed=A:B:STEP)")
+    V.number(args.speed, "--speed", lo=0.0, lo_open=True, hi=10.0, unit="m/s")
+    if args.step_length is not None:
+        V.number(args.step_length, "--step-length", lo=0.0, lo_open=True, hi=3.0, unit="m")
+    V.integer(args.degree, "--degree", lo=3, hi=12)
+    V.integer(args.starts, "--starts", lo=1, hi=20)
+    V.integer(args.max_iter, "--max-iter", lo=1, hi=2000)
+    V.integer(args.film_steps, "--film-steps", lo=0, hi=1000)
     res = design_gait(args.robot, speed=args.speed, step_length=args.step_length, limits=lim, degree=args.degree,
                       slope=args.slope, starts=args.starts, max_iter=args.max_iter,
                       progress=None if not args.quiet else False, objective=args.cost)

@@ -354,7 +354,8 @@ def design_gait(robot: str = "compass-gait", *, speed: float, step_length: float
     c : array_like, optional
         Phase weights (default: the stance foot-to-hip angle of the robot).
     starts : int
-        Number of starts (1..20): the reference start, then seeded perturbations of it.
+        Number of starts (1..20): the reference start, then seeded perturbations of it; it stops early
+        when two converged starts reach the same cost (to 1e-6).
     max_iter : int
         SLSQP iterations per start (1..2000).
     nodes : int
@@ -440,8 +441,13 @@ def design_gait(robot: str = "compass-gait", *, speed: float, step_length: float
         records.append({"start": k + 1, "success": bool(r.success), "message": str(r.message), "iterations": int(r.nit),
                         "cost": float(o.cost), "max_violation": viol, "worst": name})
         rank = (0 if ok else 1, o.objective if ok else viol)
+        again = ok and best is not None and best[0][0] == 0 and bool(r.success) and best[2] \
+            and abs(o.objective - best[0][1]) <= 1e-6 * abs(best[0][1])
         if best is None or rank < best[0]:
             best = (rank, r.x.copy(), bool(r.success), o)
+        if again:              # two converged starts found the same optimum: the remaining starts are skipped
+            records[-1]["note"] = "same optimum as an earlier start; remaining starts skipped"
+            break
     elapsed = time.perf_counter() - t0
     _, x, success, o = best
     margins = _margins(o)

@@ -303,3 +303,28 @@ def test_three_link_walker_scenario_walks_its_book_gait():
         assert s.min_normal_force > 0 and s.max_friction_ratio < 1.0
     assert abs(res.steps[-1].pre_impact_dq[0] - 1.55) < 0.005 * 1.55
     assert 1.0 < res.steps[-1].duration < 1.3
+
+
+def test_a_foot_on_the_ground_at_the_start_is_not_a_scuff(ctu):
+    # after an impact the new swing foot sits on the ground to round-off (1e-16 m below it, say); only a start
+    # clearly below the ground (beyond the 1 nm margin) is a scuff at t = 0
+    from underwalk.hybrid import Guard
+
+    scuff = [Guard("scuff", "foot_height", -1, "stop", "scuff", 0.0, "behind", 0.05, at_start=2)]
+    ph = PhaseSimulator(ctu, Passive(ctu), scuff, Settings())
+    q = np.array([-0.1136, 3.5555, -0.1974, 0.2026])
+    for depth, expect in ((1e-13, "time_limit"), (1e-6, "scuff")):
+        # lower the whole robot's swing foot by moving the stance angle a little: find q1 with foot height -depth
+        from scipy.optimize import brentq
+
+        def h(a, d=depth):
+            qq = q.copy()
+            qq[0] = a
+            return ctu.foot_position(qq)[1] + d
+        a0 = brentq(h, -0.3, 0.1)
+        qq = q.copy()
+        qq[0] = a0
+        run = ph.run(qq, np.zeros(4), 1e-3)
+        assert run.status == expect, (depth, run.status)
+    with pytest.raises(uw.ParameterError, match="overflow"):
+        ctu.forward_dynamics(q, [1e200, 0, 0, 0])

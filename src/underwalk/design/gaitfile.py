@@ -147,9 +147,7 @@ def gait_to_scenario(data: dict, src: str = "<memory>") -> dict:
         "initial": {"q": [float(v) for v in q], "dq": [float(v) for v in dq]},
         "control": {"omega": omega, "zeta": 1.0},
         "ground": ground,
-        # trees (RABBIT, the three-link walker): hybrid.walk's stance-force check is chain-only today and reports a
-        # false slip on them; the design's own check of the stance forces (model.contact, on a 4x finer grid) stands
-        "walk": {"steps": steps, "check_stance": coords != "tree"},
+        "walk": {"steps": steps},
         # the orbit's phase grows monotonically by design; q1 itself need not (4-link: theta = q1 + c3 q3)
         "stop": {"strike_distance": d, "scuff": "ignore", "q1_reverse": False},
         "run": {"t_max": t_max, "max_step": 0.005, "rtol": 1e-10, "atol": 1e-10},

@@ -70,6 +70,11 @@ def build_controller(*, model=None, knees: KneeConstraints | None = None, knee_d
         Built once per distinct set of arguments with the default model and
         knees (cached in the process).
     """
+    from .. import _validate as V
+    from .. import limits
+
+    knee_degree = V.integer(knee_degree, "knee_degree", lo=1)
+    limits.check("knee_degree", knee_degree, f"knee_degree = {knee_degree}")
     key = None
     if model is None and knees is None:
         key = (knee_degree, tuple(map(float, q_start)), tuple(map(float, q_end)),

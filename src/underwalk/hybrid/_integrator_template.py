@@ -38,6 +38,9 @@ GK_STATUS = 5      # status code when the guard stops the phase
 GK_WINDOW = 6      # W_*
 GK_AT_START = 7    # 1: a start below zero (and the guard active) fires at t = 0; 2: ... behind the window
 GK_SIZE = 8
+#: a start counts as past a guard only beyond this margin: a swing foot that starts on the ground (after an
+#: impact, or as written in a file) sits there to round-off (1e-16 m), not 1 nm below it
+START_TOL = 1e-9
 GP_OFFSET = 0      # value subtracted (strike tolerance, final phase, minimal hip height)
 GP_WINDOW = 1      # strike window distance along the ground [m]
 
@@ -427,7 +430,7 @@ def simulate(method, x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd
     # outside the strike window: a scuff at t = 0)
     for gi in range(ng):
         at_start = gk[gi, GK_AT_START]
-        if at_start == 0 or gk[gi, GK_ACTION] == A_OFF or gk[gi, GK_DIR] > 0 or not g_old[gi] < 0.0:
+        if at_start == 0 or gk[gi, GK_ACTION] == A_OFF or gk[gi, GK_DIR] > 0 or not g_old[gi] < -START_TOL:
             continue
         if at_start == 2:   # checked against the strike window, whatever the guard's own window
             fx, fy, vx, vy = foot_state(x[:n], x[n:], pp)

@@ -171,7 +171,12 @@ class Model:
         ``tau`` holds one torque per actuated joint [N m]; ``None`` means zero.
         """
         t = np.zeros(self.m) if tau is None else _vec(tau, self.m, "tau")
-        return self.kernels.forward_dynamics(_vec(q, self.n, "q"), _vec(dq, self.n, "dq"), t, self._p)
+        dq = _vec(dq, self.n, "dq")
+        ddq = self.kernels.forward_dynamics(_vec(q, self.n, "q"), dq, t, self._p)
+        if not all(map(math.isfinite, ddq.tolist())):
+            raise ParameterError(f"forward_dynamics: the accelerations overflow at dq = {dq.tolist()!r}, tau ="
+                                 f" {t.tolist()!r} (the squared velocities or the torques exceed the float range)")
+        return ddq
 
     def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
         """Generalized forces D ddq + C dq + G, (n,) (all joints, actuated or not)."""

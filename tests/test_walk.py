@@ -292,17 +292,54 @@ def test_overflowing_start_ends_at_once(cg):
 
 
 def test_three_link_walker_scenario_walks_its_book_gait():
-    # the book's example (Westervelt et al. 2007) through the scenario file: steps switch at q1 = pi/8 with both
-    # feet down, so every step is exactly 2 r sin(pi/8) long (r = 1; to the event location's 1e-12 rad), the
-    # stance is valid with mu = 1 (the tree's ground reaction), and the pre-impact stance velocity settles
-    # within 0.5 % of the demo's 1.55 rad/s (the book's controller differs: PD here, finite-time there)
+    # the book's example (Westervelt et al. 2007) through the scenario file, with its finite-time controller:
+    # steps switch at q1 = pi/8 with both feet down, so every step is 2 r sin(pi/8) long (r = 1; to the
+    # constraint error left at the switch, ~1e-9 rad: bound 1e-7 m), the stance is valid with mu = 1 (the tree's
+    # ground reaction), and the demo's
+    # pre-impact velocity omega1 = 1.55 rad/s is (to the 3 digits the book gives) that of the periodic gait:
+    # the walk started from it stays within 0.05 % of it
     res = walker_from_scenario(load_scenario("three-link-walker"), steps=12).run()
     assert res.status == "completed", res.message
     for s in res.steps:
-        assert abs(s.step_length - 2 * math.sin(math.pi / 8)) < 1e-9
+        assert abs(s.step_length - 2 * math.sin(math.pi / 8)) < 1e-7
         assert s.min_normal_force > 0 and s.max_friction_ratio < 1.0
-    assert abs(res.steps[-1].pre_impact_dq[0] - 1.55) < 0.005 * 1.55
+        assert abs(s.pre_impact_dq[0] - 1.55) < 5e-4 * 1.55
     assert 1.0 < res.steps[-1].duration < 1.3
+
+
+def test_finite_time_law_is_the_closed_loop_error_dynamics(ctu):
+    # with the finite-time law the outputs obey e'' = psi(e, eps e') / eps^2 exactly: integrate that scalar ODE
+    # independently (scipy, rtol 1e-12) from the same initial errors and compare (bound: the simulator's rtol
+    # 1e-10 times the error scale; with alpha = 0.9 the settling time of a 0.02 rad error is ~0.7 s, longer than
+    # this 0.15 s phase, so only the law is checked here)
+    from scipy.integrate import solve_ivp
+
+    from underwalk.hybrid import stop_guards
+
+    alpha, eps = 0.9, 0.1
+    cset = C.preset("lagrange4")
+    ctrl = VirtualConstraintController(ctu, cset, Gains.thesis(1.0), finite_time=(alpha, eps))
+    stop = StopRule(foot_strike=False, scuff="ignore", q1_reverse=False)
+    # start 0.02 rad off the constraints with matching velocities plus 0.1 rad/s
+    th0, dth0 = -0.12, 1.5
+    phi, dphi, _ = cset.evaluate(th0)
+    q0 = np.r_[th0, phi + 0.02]
+    dq0 = np.r_[dth0, dphi * dth0 + 0.1]
+    run = PhaseSimulator(ctu, ctrl, stop_guards(ctu, stop), Settings(rtol=1e-10, atol=1e-10)).run(q0, dq0, 0.15)
+    assert run.status == "time_limit"
+
+    def psi(x1, x2):
+        phi = x1 + np.sign(x2) * abs(x2) ** (2 - alpha) / (2 - alpha)
+        return -np.sign(x2) * abs(x2) ** alpha - np.sign(phi) * abs(phi) ** (alpha / (2 - alpha))
+
+    for a in range(3):
+        e0, de0 = run.error[a, 0], run.derror[a, 0]
+        ref = solve_ivp(lambda t, z: [z[1], psi(z[0], eps * z[1]) / eps ** 2], (0, run.t[-1]), [e0, de0],
+                        t_eval=run.t, rtol=1e-12, atol=1e-14, method="DOP853")
+        assert np.max(np.abs(ref.y[0] - run.error[a])) < 1e-7 * max(1.0, abs(e0))
+        assert abs(run.error[a, -1]) < 0.5 * abs(e0)          # and it is converging
+    with pytest.raises(uw.ParameterError, match="alpha"):
+        VirtualConstraintController(ctu, cset, Gains.thesis(1.0), finite_time=(1.5, 0.1))
 
 
 def test_a_foot_on_the_ground_at_the_start_is_not_a_scuff(ctu):

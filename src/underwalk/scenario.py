@@ -105,7 +105,9 @@ _SCHEMA = {
     "constraints": None,  # checked separately
     "robot": None,        # inline [[robot.links]]: checked by underwalk.robots.links.parse_links
     "initial": {"q": _vec, "dq": _vec, "project": lambda w, v: V.flag(v, w)},
-    "control": {"gain": _gain, "k1": _gain_vec, "k2": _gain_vec, "omega": _omega, "zeta": _num(lo=0.0)},
+    "control": {"gain": _gain, "k1": _gain_vec, "k2": _gain_vec, "omega": _omega, "zeta": _num(lo=0.0),
+                # the finite-time output law (Westervelt et al. 2007) instead of linear error dynamics
+                "finite_time": lambda w, v: _finite_time_pair(w, v)},
     "stop": {"foot_strike": lambda w, v: V.flag(v, w), "strike_tolerance": _num(lo=0.0, unit="m"),
              "strike_distance": _num(lo=0.0, unit="m"), "scuff": lambda w, v: V.choice(v, w, ("stop", "continue", "ignore")),
              "phase_end": _num(unit="rad"), "hip_min": _num(lo=0.0, unit="m"), "q1_reverse": lambda w, v: V.flag(v, w),
@@ -226,12 +228,30 @@ def _check_constraints(cons, src: str) -> None:
             raise ConfigError(f"{src}: {path}.q1_start = {val['q1_start']!r} equals {path}.q1_end: the interval is empty")
 
 
+def _finite_time_pair(what, v):
+    vec = V.vector(v, what, max_len=2)
+    if len(vec) != 2:
+        raise ConfigError(f"{what} = {V.show(v)}: give [alpha, epsilon] (the book example: [0.9, 0.1])")
+    V.number(vec[0], f"{what}[0] (alpha)", lo=0.0, lo_open=True, hi=1.0)
+    if not vec[0] < 1.0:
+        raise ConfigError(f"{what}[0] (alpha) = {vec[0]!r}: must be < 1")
+    V.number(vec[1], f"{what}[1] (epsilon)", lo=0.0, lo_open=True)
+
+
+def finite_time_of(ctl: dict):
+    """The ``(alpha, epsilon)`` of a [control] table's finite-time law, or None."""
+    ft = ctl.get("finite_time")
+    return None if ft is None else (float(ft[0]), float(ft[1]))
+
+
 def _check_control(ctl: dict, src: str) -> None:
     def both(a, b, why=""):
         if a in ctl and b in ctl:
             raise ConfigError(f"{src}: control.{a} conflicts with control.{b}: give one of them" + (f" ({why})" if why else ""))
 
     both("omega", "gain", "omega sets k1 = omega^2, k2 = 2 zeta omega; gain sets k1 = k2 = gain")
+    for k in ("gain", "omega", "k1", "k2"):
+        both("finite_time", k, "the finite-time law replaces the linear error dynamics")
     for k in ("k1", "k2"):
         both("omega", k)
         both("gain", k)
@@ -498,7 +518,8 @@ class Scenario:
             else:
                 label = f"{self.name} dq1={dq0[0]:g} gain={gains.k1[0]:g}"
         try:
-            sim = Simulator(model, cset, gains, stop, phase=d.get("constraints", {}).get("phase"), **run)
+            sim = Simulator(model, cset, gains, stop, phase=d.get("constraints", {}).get("phase"),
+                            finite_time=finite_time_of(ctl), **run)
         except TypeError as exc:
             raise ConfigError(f"{self.source}: [run]: {exc}") from None
         except ConfigError:

@@ -41,7 +41,7 @@ def walker_from_scenario(sc, *, steps: int | None = None, slope: float | None = 
     from .control import Passive, VirtualConstraintController
     from .hybrid import Settings
     from .hybrid.walk import Walker
-    from .scenario import gains_from
+    from .scenario import finite_time_of, gains_from
     from .sim.simulate import StopRule, project_velocities
 
     src = sc.source
@@ -74,7 +74,8 @@ def walker_from_scenario(sc, *, steps: int | None = None, slope: float | None = 
         else:
             cset = sc.constraints()
             gains = gains_from(dict(d.get("control", {})), len(cset.indices), gain)
-            controller = VirtualConstraintController(model, cset, gains, phase=d["constraints"].get("phase"))
+            controller = VirtualConstraintController(model, cset, gains, phase=d["constraints"].get("phase"),
+                                                     finite_time=finite_time_of(dict(d.get("control", {}))))
             if ini.get("project", False):
                 dq0 = project_velocities(cset, q0, dq0)
         settings = Settings(rtol=float(run["rtol"]), atol=float(run["atol"]), max_step=float(run["max_step"]),

@@ -31,8 +31,8 @@ def _numbers(text: str, what: str) -> list[float]:
 
 def _run(args) -> int:
     from ..export import export_c
-    from ..sim.io import prepare_out_dir
     from ..scenario import gains_from, load_scenario
+    from ..sim.io import prepare_out_dir
 
     sc = load_scenario(args.scenario)
     if sc.method == "embedding":

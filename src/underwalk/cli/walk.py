@@ -10,8 +10,8 @@ __all__ = ["register"]
 def _run(args) -> int:
     import numpy as np
 
-    from ..sim.io import atomic_write, prepare_out_dir, to_jsonable
     from ..scenario import load_scenario
+    from ..sim.io import atomic_write, prepare_out_dir, to_jsonable
     from ..walking import walker_from_scenario
 
     out = prepare_out_dir(args.out) if args.out else None

@@ -15,10 +15,13 @@
 #                           after control() at the same state: outputs y, dy (k,) and the
 #                           decoupling term (nan when n/a)
 #
-# Controller data cd = (pc, idx, k1, k2, c, ui, br, nbr, cf):
+# Controller data cd = (pc, idx, k1, k2, c, ui, br, nbr, cf, law):
 #   pc (P,) packed parameters of the controller's model; idx (k,) int64 constrained (= actuated)
 #   coordinates; k1, k2 (k,) gains of e'' + k2 e' + k1 e = 0; c (N,) phase weights, theta = c . q;
-#   ui (1,) int64 the unactuated coordinate u (c[u] != 0); br, nbr, cf the packed constraints.
+#   ui (1,) int64 the unactuated coordinate u (c[u] != 0); br, nbr, cf the packed constraints;
+#   law (3,): [0, -, -] the linear error dynamics e'' = -k1 e - k2 e', or [1, alpha, epsilon] the finite-time
+#   law of Bhat & Bernstein as in Westervelt et al. 2007 (eq. 6.44-6.45): e'' = psi(e, epsilon e') / epsilon^2,
+#   psi(x1, x2) = -sign(x2)|x2|^alpha - sign(phi)|phi|^(alpha/(2-alpha)), phi = x1 + sign(x2)|x2|^(2-alpha)/(2-alpha).
 #
 # With theta = c.q and q_a = Phi_a(theta) enforced, the unactuated row of D ddq + h = B tau gives
 #   den    = D_uu (1 - sum_a c_a Phi_a') / c_u + sum_a D_ua Phi_a'
@@ -45,8 +48,19 @@ def n_outputs(cd):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _finite_time(e, de, alpha, eps):
+    """The finite-time output law psi(e, eps de) / eps^2 (Bhat & Bernstein 1998; Westervelt et al. 2007)."""
+    x2 = eps * de
+    a2 = abs(x2)
+    s2 = 1.0 if x2 > 0.0 else (-1.0 if x2 < 0.0 else 0.0)
+    phi = e + s2 * a2 ** (2.0 - alpha) / (2.0 - alpha)
+    sp = 1.0 if phi > 0.0 else (-1.0 if phi < 0.0 else 0.0)
+    return (-s2 * a2 ** alpha - sp * abs(phi) ** (alpha / (2.0 - alpha))) / (eps * eps)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def control(t, x, cd, ws, D, h, tau):
-    pc, idx, k1, k2, c, ui, br, nbr, cf = cd
+    pc, idx, k1, k2, c, ui, br, nbr, cf, law = cd
     phi, dphi, ddphi, w, sc = ws
     n = N
     k = idx.shape[0]
@@ -71,7 +85,10 @@ def control(t, x, cd, ws, D, h, tau):
         j = idx[a]
         e = q[j] - phi[a]
         de = dq[j] - dphi[a] * dth
-        w[a] = ddphi[a] * dth * dth - k1[a] * e - k2[a] * de
+        if law[0] == 0.0:
+            w[a] = ddphi[a] * dth * dth - k1[a] * e - k2[a] * de
+        else:
+            w[a] = ddphi[a] * dth * dth + _finite_time(e, de, law[1], law[2])
         num += D[u, j] * w[a]
         den += D[u, j] * dphi[a]
         cw += c[j] * w[a]

@@ -59,6 +59,20 @@ def unactuated_index(model, constraints) -> int:
     return rest[0]
 
 
+def _law(finite_time) -> np.ndarray:
+    if finite_time is None:
+        return np.zeros(3)
+    try:
+        alpha, eps = (float(v) for v in finite_time)
+    except (TypeError, ValueError):
+        raise ParameterError(f"finite_time = {finite_time!r}: a pair (alpha, epsilon)") from None
+    if not (0.0 < alpha < 1.0):
+        raise ParameterError(f"finite_time alpha = {alpha!r}: must be in (0, 1)")
+    if not (math.isfinite(eps) and eps > 0.0):
+        raise ParameterError(f"finite_time epsilon = {eps!r}: must be finite and > 0")
+    return np.array([1.0, alpha, eps])
+
+
 class VirtualConstraintController(Controller):
     """Virtual constraints by feedback linearization.
 
@@ -73,11 +87,17 @@ class VirtualConstraintController(Controller):
         ``k1``, ``k2`` per constraint (one value is repeated).
     phase : int or array (n,), optional
         The phase variable (see :func:`phase_vector`).
+    finite_time : (alpha, epsilon), optional
+        Replace the linear error dynamics by the finite-time law of Bhat and
+        Bernstein as used by Westervelt et al. (2007, section 6.5.2):
+        ``e'' = psi(e, epsilon e') / epsilon^2`` with ``0 < alpha < 1``, ``epsilon > 0``
+        (the book example: 0.9, 0.1); the errors reach zero in finite time.
+        ``gains`` are then unused.
     """
 
     template = HERE / "_vc_template.py"
 
-    def __init__(self, model, constraints, gains, *, phase=None):
+    def __init__(self, model, constraints, gains, *, phase=None, finite_time=None):
         idx = np.array(constraints.indices, dtype=np.int64)
         if tuple(int(i) for i in idx) != tuple(model.actuated_indices):
             raise ParameterError(
@@ -99,7 +119,9 @@ class VirtualConstraintController(Controller):
             np.ascontiguousarray(br, dtype=np.float64),
             np.ascontiguousarray(nbr, dtype=np.int64),
             np.ascontiguousarray(cf, dtype=np.float64),
+            _law(finite_time),
         )
+        self.finite_time = None if finite_time is None else tuple(float(v) for v in self._packed[-1][1:])
 
     def data(self, plant) -> tuple:
         return (self.model.p,) + self._packed

@@ -237,7 +237,8 @@ class Simulator:
 
     def __init__(self, model, constraints, gains: Gains, stop: StopRule | None = None,
                  t_max: float = 1.0, rtol: float = 1e-9, atol: float = 1e-9, max_step: float = 2e-3,
-                 controller_model=None, max_points: int = 200_000, phase=None, slope: float = 0.0):
+                 controller_model=None, max_points: int = 200_000, phase=None, slope: float = 0.0,
+                 finite_time=None):
         from ..control import VirtualConstraintController
         from ..hybrid import PhaseSimulator, Settings, stop_guards
 
@@ -258,7 +259,8 @@ class Simulator:
         self.stop = stop
         self.t_max, self.rtol, self.atol, self.max_step = float(t_max), float(rtol), float(atol), float(max_step)
         self.max_points = int(max_points)
-        self.controller = VirtualConstraintController(ctrl, constraints, self.gains, phase=phase)
+        self.controller = VirtualConstraintController(ctrl, constraints, self.gains, phase=phase,
+                                                      finite_time=finite_time)
         self.settings = Settings(rtol=self.rtol, atol=self.atol, max_step=self.max_step, max_points=self.max_points,
                                  max_velocity=float(stop.max_velocity), singular_tol=float(stop.singular_tol))
         self.phase = PhaseSimulator(model, self.controller, stop_guards(model, stop), self.settings, slope=slope)

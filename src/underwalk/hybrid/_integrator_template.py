@@ -126,7 +126,7 @@ def _plant_other(x, tau, pp, acc):
     forward_dynamics_into(x[:n], x[n:], tau, pp, acc)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def rhs(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, out):
     """x' = f(t, x) of the closed loop; returns the controller's health number r.
 
@@ -144,6 +144,12 @@ def rhs(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, out):
         out[i] = x[n + i]
         out[n + i] = acc[i]
     return r
+
+
+@njit(cache=True, error_model="numpy")
+def rhs_call(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, out):
+    """:func:`rhs`, compiled once and called (not inlined): for the call sites off the hot DP5 path."""
+    return rhs(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, out)
 
 
 @njit(cache=True, error_model="numpy")
@@ -317,7 +323,7 @@ def _try_dop853(t, x, hs, K, xs, xn, rtol, atol, pp, same, act, cd, ws, D, h, L,
                     a += _B8[j] * K[j, i]
                 xn[i] = x[i] + hs * a
             ts = t + hs
-        r = rhs(ts, xn if s == 12 else xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[s])
+        r = rhs_call(ts, xn if s == 12 else xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[s])
         rmin = min(rmin, abs(r))
         rsum += r
     e5 = 0.0
@@ -354,7 +360,7 @@ def _dense_dop853(t, x, xn, hs, K, F, xs, pp, same, act, cd, ws, D, h, L, f, acc
             for j in range(s):
                 a += _AX8[row, j] * K[j, i]
             xs[i] = x[i] + hs * a
-        rhs(t + _CX8[row] * hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[s])
+        rhs_call(t + _CX8[row] * hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[s])
     for i in range(m):
         dy = xn[i] - x[i]
         F[0, i] = dy
@@ -414,7 +420,7 @@ def simulate(method, x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd
     npts = 1
     nev = 0
     status = ST_RUNNING
-    r = rhs(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[0])
+    r = rhs_call(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[0])
     stats[0] += 1
     if not math.isfinite(r):
         return npts, T, X, ST_NON_FINITE, nev, EC, ET, EX, EG, stats
@@ -625,7 +631,7 @@ def along(T, X, npts, pp, same, act, cd):
     den = np.empty(npts)
     for j in range(npts):
         x = X[j]
-        rhs(T[j], x, pp, same, act, cd, ws, D, h, L, f, acc, tau, xd)
+        rhs_call(T[j], x, pp, same, act, cd, ws, D, h, L, f, acc, tau, xd)
         den[j] = outputs(T[j], x, cd, ws, y, dy)
         for a in range(nu):
             U[a, j] = tau[a]

@@ -172,3 +172,26 @@ def test_drag_a_knot_save_and_reproduce(tuner, browser, tmp_path):
     assert page.text_content("#pins").count("pin ") == 2
     assert errors == []
     page.close()
+
+
+def test_the_step_is_animated(tuner, browser):
+    # the animation canvas redraws postures of the step over time (frames from the server's 'anim' list), and the
+    # pause button stops it
+    page = browser.new_page(viewport={"width": 1500, "height": 1100})
+    errors = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(tuner)
+    settled(page)
+    page.wait_for_function("Number(document.getElementById('anim').dataset.drawn || 0) >= 5", timeout=WAIT_MS)
+    frames = {page.evaluate("document.getElementById('anim').dataset.frame")}
+    for _ in range(10):
+        page.wait_for_timeout(120)
+        frames.add(page.evaluate("document.getElementById('anim').dataset.frame"))
+    assert len(frames) >= 3, frames                     # ~16 frames a second: several in 1.2 s
+    page.click("#anim-toggle")
+    page.wait_for_timeout(100)
+    n = page.evaluate("Number(document.getElementById('anim').dataset.drawn)")
+    page.wait_for_timeout(500)
+    assert page.evaluate("Number(document.getElementById('anim').dataset.drawn)") == n   # paused
+    assert not errors, errors
+    page.close()

@@ -55,6 +55,8 @@ _TYPES = ("run", "save")
 MAX_PLOT_POINTS = 600
 #: stick figures in the film strip
 FILM_FRAMES = 9
+#: postures sent for the page's animation of the step(s) (evenly spaced in time)
+ANIM_FRAMES = 48
 
 
 def _reject_constant(name: str):
@@ -330,6 +332,8 @@ def run_payload(result) -> dict:
     out.update(_series(model, result.t, result.q, result.dq, result.tau, foot[1], result.error, result.error_names))
     fr = _frames(result.t)
     out["frames"] = [{"t": float(result.t[j]), "P": round_rows(model.joint_positions(result.q[:, j]))} for j in fr]
+    out["anim"] = [{"t": float(result.t[j]), "P": round_rows(model.joint_positions(result.q[:, j]))}
+                   for j in _frames(result.t, ANIM_FRAMES)]
     out["slope"] = 0.0
     return out
 
@@ -362,6 +366,9 @@ def walk_payload(result, cset=None) -> dict:
     fr = _frames(result.t, max(FILM_FRAMES, 2 * len(result.steps) + 1))
     out["frames"] = [{"t": float(result.t[j]),
                       "P": round_rows(model.joint_positions(result.q[:, j]) + result.stance_foot[:, j])} for j in fr]
+    out["anim"] = [{"t": float(result.t[j]),
+                    "P": round_rows(model.joint_positions(result.q[:, j]) + result.stance_foot[:, j])}
+                   for j in _frames(result.t, max(ANIM_FRAMES, 12 * len(result.steps)))]
     return out
 
 

@@ -67,6 +67,8 @@
     hideError();
     T.lastResult = msg;
     T.lastRun = msg.run;
+    ANIM.start = performance.now();
+    ANIM.frame = -1;
     if (msg.constraints) { T.views = msg.constraints.items; T.views.forEach(syncPoints); }
     if (!msg.constraints) { T.checks = null; T.checksSeq = msg.seq; }
     $("checks").classList.toggle("stale", T.checksSeq < msg.seq);
@@ -438,6 +440,59 @@
     });
   }
 
+  // ------------------------------------------------------------------ animation of the step(s)
+
+  const ANIM = { playing: true, start: 0, frame: -1, drawn: 0 };
+
+  function drawAnimFrame(run, k) {
+    const c = $("anim");
+    const { ctx, w, h } = setupCanvas(c);
+    const frames = run.anim || [];
+    if (!frames.length) return;
+    let xmin = Infinity, xmax = -Infinity, ymin = 0, ymax = 0.1;
+    for (const f of frames) for (const p of f.P) {
+      xmin = Math.min(xmin, p[0]); xmax = Math.max(xmax, p[0]); ymin = Math.min(ymin, p[1]); ymax = Math.max(ymax, p[1]);
+    }
+    const s = Math.min((w - 20) / Math.max(xmax - xmin, 1e-3), (h - 28) / Math.max(ymax - ymin + 0.05, 1e-3));
+    const X = (x) => 10 + (x - xmin) * s;
+    const Y = (y) => h - 18 - (y - ymin) * s;
+    const slope = run.slope || 0;
+    ctx.strokeStyle = "#6b4f2a"; ctx.lineWidth = 1.4; ctx.beginPath();
+    ctx.moveTo(X(xmin - 0.2), Y(-Math.tan(slope) * (xmin - 0.2))); ctx.lineTo(X(xmax + 0.2), Y(-Math.tan(slope) * (xmax + 0.2)));
+    ctx.stroke();
+    const f = frames[k % frames.length];
+    const n = f.P.length - 1, hip = Math.max(1, Math.floor(n / 2));
+    for (const [a, b, col] of [[0, hip, "#1f4e99"], [hip, n, "#d62728"]]) {
+      ctx.beginPath();
+      for (let i = a; i <= b; i++) { const p = f.P[i]; if (i === a) ctx.moveTo(X(p[0]), Y(p[1])); else ctx.lineTo(X(p[0]), Y(p[1])); }
+      ctx.strokeStyle = col; ctx.lineWidth = 2.4; ctx.stroke();
+    }
+    ctx.fillStyle = "#444"; ctx.font = "11px sans-serif"; ctx.textAlign = "left";
+    ctx.fillText(`t = ${f.t.toFixed(3)} s`, 8, 14);
+    ANIM.drawn += 1;
+    c.dataset.frame = String(k % frames.length);
+    c.dataset.drawn = String(ANIM.drawn);
+  }
+
+  function animLoop(now) {
+    const run = T.lastRun;
+    if (run && run.anim && run.anim.length && ANIM.playing) {
+      // the whole motion in about 3 s whatever its duration (slow motion for a 0.12 s step)
+      const k = Math.floor(((now - ANIM.start) / 3000) * run.anim.length) % run.anim.length;
+      if (k !== ANIM.frame) { ANIM.frame = k; drawAnimFrame(run, k); }
+    }
+    requestAnimationFrame(animLoop);
+  }
+
+  function wireAnim() {
+    $("anim-toggle").addEventListener("click", () => {
+      ANIM.playing = !ANIM.playing;
+      $("anim-toggle").textContent = ANIM.playing ? "pause" : "play";
+      if (ANIM.playing) ANIM.start = performance.now() - (ANIM.frame / Math.max(1, (T.lastRun.anim || [1]).length)) * 3000;
+    });
+    requestAnimationFrame(animLoop);
+  }
+
   // ------------------------------------------------------------------ constraint editor
 
   function buildConstraintCanvases() {
@@ -621,5 +676,6 @@
     drawAll();
   });
   wireControls();
+  wireAnim();
   connect();
 })();

@@ -155,9 +155,10 @@ def test_heatmap_refuses_several_runs_per_cell_and_names_the_other_input():
     df, meta = grid_frame()
     df = pd.concat([df.assign(omega=20.0), df.assign(omega=40.0)], ignore_index=True)
     meta["inputs"].append({"name": "omega", "kind": "grid", "values": [20.0, 40.0]})
-    with pytest.raises(ConfigError, match=r"omega also vary \(omega: 20, 40\).*--where 'omega == 20'"):
+    with pytest.raises(ConfigError, match=r"omega also vary \(omega: 20, 40\).*--where 'omega=20'"):
         P.plot_study(df, meta, x="dq1", y="gain")
-    P.plot_study(df[df.omega == 20.0], meta, x="dq1", y="gain")         # one value of omega: fine
+    fig = P.plot_study(df[df.omega == 20.0], meta, x="dq1", y="gain")   # one value of omega: fine
+    assert "; omega = 20\n" in fig.axes[0].get_title()                  # and the title says which
 
 
 # ------------------------------------------------------------------------------------------------ sampled
@@ -238,11 +239,12 @@ def test_the_kind_follows_the_axes_and_the_kind_of_inputs(which, x, y, color, ki
 def test_errors_name_the_flag_the_value_and_what_is_available():
     df, meta = grid_frame()
     with pytest.raises(ConfigError, match=r"--x = 'dq2' is not a column of the study \(inputs: dq1, gain; metrics: "
-                                          r"t_end, step_length.*or status"):
+                                          r"t_end, step_length \(no values: min_clearance, misalignment_max, "
+                                          r"effort, .*\); or status"):
         P.plot_study(df, meta, x="dq2")
     with pytest.raises(ConfigError, match=r"--color = 'stp_length' is not a column"):
         P.plot_study(df, meta, x="dq1", y="gain", color="stp_length")
-    with pytest.raises(ConfigError, match=r"--y = 'message' is not a column"):
+    with pytest.raises(ConfigError, match=r"--y = 'message' is a record of each run, not a value to draw"):
         P.plot_study(df, meta, x="dq1", y="message")
     with pytest.raises(ConfigError, match=r"--y = 'gain' needs --x"):
         P.plot_study(df, meta, y="gain")
@@ -329,7 +331,8 @@ def test_cli_where_selects_runs_and_json_says_what_was_drawn(study, tmp_path, ca
 
 @pytest.mark.parametrize("argv, message", [
     (["--x", "dq1", "--out", "fig.jpg"], r"--out fig\.jpg: the suffix says the format: \.png, \.pdf, \.svg"),
-    (["--x", "dq3", "--out", "f.png"], r"--x = 'dq3' is not a column of .*study\.sqlite \(inputs: dq1, gain;"),
+    (["--x", "dq3", "--out", "f.png"],
+     r"--x = 'dq3' is not a column of .*study\.sqlite \(inputs: dq1, gain; metrics: t_end, step_length"),
     (["--x", "dq1", "--where", "gain=7", "--out", "f.png"], r"none of its 20 runs matches --where 'gain=7'"),
     (["--x", "dq1", "--where", "gian=7", "--out", "f.png"], r"--where 'gian=7': unknown column 'gian'"),
     (["--x", "dq1", "--dpi", "5", "--out", "f.png"], r"--dpi = 5.0: must be >= 20"),

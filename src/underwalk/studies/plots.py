@@ -104,9 +104,12 @@ def _input_kinds(meta: dict | None) -> dict:
 
 
 def _available(df, meta) -> str:
+    """The columns a figure can draw: the inputs, the metrics with a value in some run, ``status``."""
     ins = study_inputs(df, meta)
-    mets = [m for m in METRICS if m in df.columns]
+    mets = [m for m in METRICS if m in df.columns and df[m].notna().any()]
+    none = [m for m in METRICS if m in df.columns and not df[m].notna().any()]
     return (f"inputs: {', '.join(ins) or '(none)'}; metrics: {', '.join(mets) or '(none)'}"
+            + (f" (no values: {', '.join(none)})" if none else "")
             + ("; or status (for --color)" if "status" in df.columns else ""))
 
 
@@ -114,8 +117,11 @@ def _numeric(df, col: str, flag: str, meta, source: str) -> np.ndarray:
     """The column as floats (NaN where NULL); ConfigError naming the flag for an unknown or non-numeric one."""
     import pandas as pd
 
-    if col not in df.columns or col in _BOOKKEEPING and col != "success":
+    if col not in df.columns:
         raise ConfigError(f"{flag} = {col!r} is not a column of {source} ({_available(df, meta)})")
+    if col in _BOOKKEEPING and col != "success":
+        raise ConfigError(f"{flag} = {col!r} is a record of each run, not a value to draw; the columns to draw:"
+                          f" {_available(df, meta)}")
     s = df[col]
     if pd.api.types.is_bool_dtype(s):
         return s.to_numpy(dtype=float)
@@ -157,11 +163,19 @@ def _check_runs(df, source: str) -> None:
         raise ConfigError(f"{source} has no runs: nothing to plot")
 
 
+def _fmt(v) -> str:
+    return f"{v:g}" if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) else str(v)
+
+
 def _title(meta, df, source: str) -> str:
+    """``scenario: N runs (counts per status)``, and the inputs that hold one value here (``gain = 30``: a
+    study narrowed with --where, or an input swept over one value)."""
     name = (meta or {}).get("scenario") or source
     counts = df["status"].astype(str).value_counts()
     parts = [f"{int(counts[s])} {s}" for s in _status_order(counts.index)]
-    return f"{name}: {len(df)} runs ({', '.join(parts)})"
+    fixed = [f"{c} = {_fmt(df[c].dropna().iloc[0])}" for c in study_inputs(df, meta)
+             if df[c].notna().all() and df[c].nunique() == 1]
+    return f"{name}: {len(df)} runs ({', '.join(parts)})" + (f"; {', '.join(fixed)}" if fixed else "")
 
 
 # --------------------------------------------------------------------------------------------- choice
@@ -494,9 +508,8 @@ def _several_per_cell(df, meta, x: str, y: str, source: str) -> None:
     if others:
         c = others[0]
         vals = sorted(df[c].dropna().unique().tolist())
-        shown = ", ".join(f"{v:g}" if isinstance(v, float) else str(v) for v in vals[:5]) + (", ..." if len(vals) > 5 else "")
-        first = vals[0]
-        hint = f"'{c} == {first:g}'" if isinstance(first, (int, float)) else f"'{c} == {first}'"
+        shown = ", ".join(_fmt(v) for v in vals[:5]) + (", ..." if len(vals) > 5 else "")
+        hint = f"'{c}={_fmt(vals[0])}'"
         raise ConfigError(f"--x {x} --y {y}: several runs share a cell because {', '.join(others)} also vary"
                           f" ({c}: {shown}); choose one value with --where {hint}")
     raise ConfigError(f"--x {x} --y {y}: several runs of {source} share a cell (the same {x} and {y});"

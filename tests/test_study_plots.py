@@ -246,6 +246,8 @@ def test_errors_name_the_flag_the_value_and_what_is_available():
         P.plot_study(df, meta, x="dq1", y="gain", color="stp_length")
     with pytest.raises(ConfigError, match=r"--y = 'message' is a record of each run, not a value to draw"):
         P.plot_study(df, meta, x="dq1", y="message")
+    with pytest.raises(ConfigError, match=r"--color = 'effort': no run of the study has a value \(NULL where"):
+        P.plot_study(df, meta, x="dq1", y="gain", color="effort")
     with pytest.raises(ConfigError, match=r"--y = 'gain' needs --x"):
         P.plot_study(df, meta, y="gain")
     with pytest.raises(ConfigError, match=r"--x and --y are both 'dq1'"):

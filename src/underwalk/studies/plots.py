@@ -132,7 +132,11 @@ def _numeric(df, col: str, flag: str, meta, source: str) -> np.ndarray:
             raise ConfigError(f"{flag} = {col!r} of {source} is not numeric (values such as {bad.iloc[0]!r}):"
                               " an axis or a colour scale needs numbers; filter with --where instead")
         s = num
-    return s.to_numpy(dtype=float)
+    out = s.to_numpy(dtype=float)
+    if not np.isfinite(out).any():
+        raise ConfigError(f"{flag} = {col!r}: no run of {source} has a value (NULL where it does not apply);"
+                          f" the columns with values: {_available(df, meta)}")
+    return out
 
 
 def _status(df) -> np.ndarray:

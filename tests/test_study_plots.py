@@ -213,6 +213,7 @@ def test_scatter_matrix_has_k_by_k_panels_with_every_pair():
     ("sampled", "dq1", "gain", "t_end", "scatter", ("dq1", "gain", "t_end")),
     ("sampled", None, None, "t_end", "matrix", (None, None, "t_end")),
     ("one", None, None, None, "lines", ("dq1", None, "step_length")),
+    ("fixed", None, None, None, "matrix", (None, None, "status")),    # gain held at one value: not a column
     ("nometa", "dq1", "gain", None, "heatmap", ("dq1", "gain", "status")),
     ("nometa-sampled", "dq1", "gain", None, "scatter", ("dq1", "gain", "status")),
 ])
@@ -227,10 +228,14 @@ def test_the_kind_follows_the_axes_and_the_kind_of_inputs(which, x, y, color, ki
         df, meta = sampled_frame(k=2)[0], {}
     else:
         df, meta = sampled_frame(k=3)
+    if which == "fixed":
+        df = df.assign(gain=100.0)
     choice = P.choose_plot(df, meta, x, y, color)
     assert (choice.kind, choice.x, choice.y, choice.color) == (kind, *expect)
     fig = P.draw(choice, df, meta)
     assert fig.axes
+    if which == "fixed":
+        assert choice.columns == ("dq1", "t_max") and "; gain = 100" in fig.texts[0].get_text()
 
 
 # ------------------------------------------------------------------------------------------------ errors
@@ -263,7 +268,7 @@ def test_errors_name_the_flag_the_value_and_what_is_available():
 def test_a_scatter_matrix_of_too_many_inputs_asks_for_two():
     df, _ = sampled_frame(n=10, k=3)
     for i in range(P.MAX_MATRIX_INPUTS):
-        df[f"p{i}"] = float(i)
+        df[f"p{i}"] = np.arange(len(df)) + float(i)        # varying: a fixed value would not count
     with pytest.raises(ConfigError, match=rf"has {P.MAX_MATRIX_INPUTS + 3} inputs.*choose two with --x and --y"):
         P.plot_study(df, {})
 

@@ -194,7 +194,8 @@ def choose_plot(df, meta: dict | None = None, x: str | None = None, y: str | Non
     * ``x`` and ``y`` both swept inputs: ``"heatmap"`` when both lie on a grid (the meta's input kinds,
       else the runs fill at least half of the grid of their distinct values), otherwise ``"scatter"``;
       coloured by ``color`` (a numeric column, or ``"status"``, the default).
-    * neither: ``"matrix"``, every pair of the inputs (``"lines"`` of :data:`DEFAULT_METRIC` for one input).
+    * neither: ``"matrix"``, every pair of the inputs that take more than one value (``"lines"`` of ``color``
+      or :data:`DEFAULT_METRIC` for one input).
 
     Raises
     ------
@@ -211,9 +212,10 @@ def choose_plot(df, meta: dict | None = None, x: str | None = None, y: str | Non
     if x is None:
         if not inputs:
             raise ConfigError(f"{source} has no swept inputs: give --x and --y ({_available(df, meta)})")
-        if len(inputs) == 1:
-            return choose_plot(df, meta, inputs[0], None, color, source)
-        cols = tuple(inputs)
+        varying = [c for c in inputs if df[c].nunique(dropna=True) > 1] or inputs   # a value held fixed: no axis
+        if len(varying) == 1:
+            return choose_plot(df, meta, varying[0], None, color, source)
+        cols = tuple(varying)
         if len(cols) > MAX_MATRIX_INPUTS:
             raise ConfigError(f"{source} has {len(cols)} inputs, more than a scatter matrix shows"
                               f" ({MAX_MATRIX_INPUTS}): choose two with --x and --y")

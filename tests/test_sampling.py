@@ -116,6 +116,19 @@ def test_parse_errors_name_flag_and_value(text, words):
         assert w in msg, msg
 
 
+@settings(max_examples=300, deadline=None)
+@given(st.text(max_size=60) | st.from_regex(r"[a-z_.\[\]0-9]{1,20}=[-+0-9.,:e]{0,20}", fullmatch=True))
+def test_parse_any_text_one_clear_error(text):
+    """Any text gives a SetSpec or one UnderwalkError (never another exception), in one line naming the flag."""
+    try:
+        s = S.parse_set(text)
+    except UnderwalkError as exc:
+        msg = str(exc)
+        assert "\n" not in msg and (msg.startswith("--set") or "sweep_runs" in msg)
+    else:
+        assert s.kind in ("value", "list", "grid", "range") and s.path
+
+
 def test_parse_bounds():
     with pytest.raises(ParameterError, match="sweep_runs.*UNDERWALK_MAX_SWEEP_RUNS"):
         S.parse_set("control.gain=0:1:1e-300")
@@ -284,7 +297,7 @@ def test_apply_on_every_shipped_scenario():
     emb = load_scenario("thesis-embedding")
     with pytest.raises(ConfigError, match=r"--set gain=100: \[control\] does not apply to method = 'embedding'"):
         S.apply(emb.data, {"gain": 100}, emb.source)
-    with pytest.raises(ConfigError, match=r"--set dq1=1.0: initial.dq is not in the scenario"):
+    with pytest.raises(ConfigError, match=r"--set dq1=1.0: initial.dq is not in the scenario: the embedding starts"):
         S.apply(emb.data, {"dq1": 1.0}, emb.source)
     with pytest.raises(ConfigError, match=r"--set robot.links\[0\].mass: the robot of method = 'embedding' is fixed"):
         S.apply(emb.data, {"robot.links[0].mass": 0.3}, emb.source)

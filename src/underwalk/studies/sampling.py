@@ -797,7 +797,13 @@ def apply(data: dict, values: Mapping[str, Any], source: str = "<memory>", flag:
                 for k in [k for k in ctl if k not in way and k not in set_keys]:
                     del ctl[k]
     for name, tokens, v in items:
-        _set(new, tokens, v, f"{flag} {name}={_show(v)}")
+        where = f"{flag} {name}={_show(v)}"
+        if (tokens[:2] == ("initial", "dq") and new.get("scenario", {}).get("method") == "embedding"
+                and "dq" not in new.get("initial", {})):
+            raise ConfigError(f"{where}: initial.dq is not in the scenario: the embedding starts from its reference's"
+                              " velocity (dq1 is found by shooting); give initial.dq in the file to set its entries, or"
+                              " override dq1 with Scenario.run(dq1=...)")
+        _set(new, tokens, v, where)
     try:
         from ..scenario import check_scenario_data
 

@@ -55,6 +55,8 @@ for c, idx in sorted(chunks.items()):
                      "nfev": i})
     db.put(rows)
     print(f"committed {c} {time.time()!r}", flush=True)
+    if c == todo[0] // 5 and resume == "0":
+        sys.stdin.readline()                              # concurrent writers: wait until both are under way
     time.sleep(sleep)
 db.close()
 print("done", flush=True)
@@ -150,11 +152,16 @@ def test_two_processes_write_one_study(tmp_path):
     """Two writers create and write one new study at once (overlapping keys, one adds a column): no
     'database is locked', every row once, the writes interleaved in time."""
     db = tmp_path / "shared.sqlite"
-    a = _start_writer(tmp_path, db, 0, 150, 1, sleep=0.002, resume=False)
-    b = _start_writer(tmp_path, db, 50, N_ROWS, 2, sleep=0.002, resume=False, with_gain=True)
+    a = _start_writer(tmp_path, db, 0, 150, 1, sleep=0.003, resume=False)
+    b = _start_writer(tmp_path, db, 50, N_ROWS, 2, sleep=0.003, resume=False, with_gain=True)
+    _go(a)
+    _go(b)
+    firsts = [p.stdout.readline() for p in (a, b)]             # each committed its first chunk (and waits)
+    assert all(line.startswith("committed") for line in firsts), firsts
     _go(a)
     _go(b)
     outs = [p.communicate(timeout=120) for p in (a, b)]
+    outs = [(first + out, err) for first, (out, err) in zip(firsts, outs)]
     for p, (out, err) in zip((a, b), outs):
         assert p.returncode == 0, err
         assert "locked" not in err and err.strip() == "", err

@@ -190,7 +190,8 @@ def choose_plot(df, meta: dict | None = None, x: str | None = None, y: str | Non
     """Which figure :func:`plot_study` draws for these axes.
 
     * ``x`` only, or ``x`` and a ``y`` that is not a swept input: ``"lines"``, the metric ``y`` (else
-      ``color``, else :data:`DEFAULT_METRIC`) against ``x``, one line per status.
+      ``color``, else :data:`DEFAULT_METRIC`) against ``x``, one line per status; when ``x`` is not an
+      input either (two metrics), ``"scatter"`` coloured by the status.
     * ``x`` and ``y`` both swept inputs: ``"heatmap"`` when both lie on a grid (the meta's input kinds,
       else the runs fill at least half of the grid of their distinct values), otherwise ``"scatter"``;
       coloured by ``color`` (a numeric column, or ``"status"``, the default).
@@ -303,9 +304,10 @@ def plot_lines(df, meta: dict | None, x: str, metric: str = DEFAULT_METRIC, *, s
     """A metric against one swept value: one line per successful status, X markers per failed status.
 
     Each status present is one :class:`~matplotlib.lines.Line2D` labelled ``"STATUS (count)"``, points
-    sorted by ``x``. When other inputs vary too (several runs share an ``x``), the successful statuses are
-    drawn as markers without connecting lines, and the title names the other inputs. Runs whose metric is
-    NULL (not applicable) are left out and counted in the title.
+    sorted by ``x``. When other inputs vary too (several runs share an ``x``), every status is drawn as
+    markers, thin grey lines (gid ``"series"``) join the runs of equal values of the other inputs (up to
+    :data:`MAX_SERIES` of them, labelled when at most 8), and the title names the other inputs. Runs
+    whose metric is NULL (not applicable) are left out and counted in the title.
 
     Returns
     -------

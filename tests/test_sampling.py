@@ -363,6 +363,54 @@ def test_robot_paths_change_p_at_the_right_entry(name):
     assert Scenario(d, sc.source).robot().p[-1] == 9.0
 
 
+def test_index_lists_set_each_entry():
+    """robot.links[0,1].mass puts one value into both legs: the walker stays symmetric."""
+    w = load_scenario("three-link-walker")
+    spec = S.parse_set("robot.links[0,1].mass=10:14:2")
+    assert spec.path == "robot.links[0,1].mass" and spec.tokens == ("robot", "links", (0, 1), "mass")
+    d = S.apply(w.data, {spec.name: 12.0}, w.source)
+    m = Scenario(d, w.source).robot()
+    expected = w.robot().p.copy()
+    expected[3:5] = 12.0                                          # masses of links 1 and 2 (layout l, m, c, I, g)
+    assert same_bits(m.p, expected) and m.is_symmetric()
+    d = S.apply(w.data, {"initial.dq[1,2]": 0.5}, w.source)
+    assert d["initial"]["dq"][1:] == [0.5, 0.5] and d["initial"]["dq"][0] == w.data["initial"]["dq"][0]
+    with pytest.raises(ConfigError, match=r"^--set robot.links\[0,1\].mass=-1.0: robot.links\[0\].mass = -1.0 kg"):
+        S.apply(w.data, {"robot.links[0,1].mass": -1.0}, w.source)
+    with pytest.raises(ConfigError, match=r"robot.links\[5\]: index out of range"):
+        S.apply(w.data, {"robot.links[0,5].mass": 1.0}, w.source)
+    with pytest.raises(ConfigError, match=r"\[1,1\] names an index twice"):
+        S.parse_set("initial.dq[1,1]=0")
+    with pytest.raises(ConfigError, match="names 1156 values; at most 1024"):
+        S.parse_path("a.b[" + ",".join(map(str, range(34))) + "].c[" + ",".join(map(str, range(34))) + "]")
+
+
+@settings(max_examples=60, deadline=None)
+@given(v=st.floats(allow_nan=True, allow_infinity=True) | st.integers(-10**30, 10**30) | st.booleans() | st.text(max_size=5))
+def test_apply_judges_like_the_file_checker(v):
+    """apply accepts a value exactly when the scenario checker accepts the same value written in the file."""
+    sc = load_scenario("thesis-lagrange4")
+    data = dict(sc.data, stop=dict(sc.data["stop"], strike_distance=v))
+    try:
+        scenario_module.check_scenario_data(data, "file")
+        file_ok = True
+    except UnderwalkError:
+        file_ok = False
+    try:
+        d = S.apply(sc.data, {"stop.strike_distance": v}, sc.source)
+        ok = True
+    except UnderwalkError as exc:
+        ok = False
+        assert str(exc).startswith("--set stop.strike_distance=")
+    # a number becomes a float as in the file (0.05): True and text are refused by type before the checker sees them
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        assert ok == file_ok
+        if ok:
+            assert d["stop"]["strike_distance"] == float(v)
+    else:
+        assert not ok
+
+
 def test_robot_value_errors():
     sc = load_scenario("three-link-walker")
     with pytest.raises(ConfigError, match=r"^--set robot.links\[0\].mass=-1.0: robot.links\[0\].mass = -1.0 kg: must be > 0"):

@@ -7,6 +7,7 @@ A PATH names one value of a scenario file, the way it is written in the TOML::
     stop.strike_distance, run.t_max, ground.slope, walk.steps, realloop.rate, ...
     constraints.q2.points[1][1]    the value of the second knot of the q2 constraint
     robot.links[0].mass            mass of link 1 (also length, com, inertia; robot.gravity)
+    robot.links[0,1].mass          the same value into links 1 and 2 (both legs: a symmetric walker)
 
 Aliases of the old sweep flags: ``dq1`` = ``initial.dq[0]``, ``gain`` =
 ``control.gain``, ``t_max`` = ``run.t_max``. A study keeps each input under
@@ -73,8 +74,8 @@ SAMPLES = ("grid", "random", "lhs")
 _CONTROL_WAYS = ({"gain"}, {"k1", "k2"}, {"omega", "zeta"}, {"finite_time"})
 
 _KEY = r"[A-Za-z_][A-Za-z0-9_]*"
-_SEGMENT = re.compile(rf"({_KEY})((?:\[[0-9]{{1,6}}\])*)")
-_INDEX = re.compile(r"\[([0-9]{1,6})\]")
+_SEGMENT = re.compile(rf"({_KEY})((?:\[[0-9]{{1,6}}(?:,[0-9]{{1,6}}){{0,63}}\])*)")
+_INDEX = re.compile(r"\[([0-9,]+)\]")
 _INT = re.compile(r"[+-]?[0-9]{1,18}")
 _FLOAT = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]{1,3})?")
 _NONFINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
@@ -83,6 +84,8 @@ _WORD = re.compile(r"[^\x00-\x1f\x7f,=]{1,200}")
 MAX_TEXT = 100_000
 #: most parts (keys and indices) of a path: the deepest value of a scenario is 5 deep
 MAX_DEPTH = 8
+#: most values one path with index lists may name (``links[0,1,2]``: 3); a robot has at most 12 links
+MAX_TARGETS = 1024
 
 
 def _copy(obj):
@@ -107,7 +110,8 @@ def _show(v) -> str:
 
 # ---------------------------------------------------------------------------------------------- paths
 
-Token = str | int
+#: a key, an index, or several indices (``links[0,3]``: the same value into each)
+Token = str | int | tuple
 
 
 def parse_path(path: str, what: str = "--set") -> tuple[Token, ...]:
@@ -136,18 +140,28 @@ def parse_path(path: str, what: str = "--set") -> tuple[Token, ...]:
                               " [index] parts (form: table.key, table.key[i], robot.links[i].mass; aliases "
                               + ", ".join(ALIASES) + ")")
         tokens.append(m.group(1))
-        tokens.extend(int(i) for i in _INDEX.findall(m.group(2)))
+        for group in _INDEX.findall(m.group(2)):
+            idx = tuple(int(i) for i in group.split(","))
+            if len(set(idx)) != len(idx):
+                raise ConfigError(f"{what}: path {text!r}: [{group}] names an index twice")
+            tokens.append(idx[0] if len(idx) == 1 else idx)
     if len(tokens) < 2 or not isinstance(tokens[1], str):
         raise ConfigError(f"{what}: path {text!r} names a whole table: give table.key (e.g. control.omega)")
     if len(tokens) > MAX_DEPTH:
         raise ConfigError(f"{what}: path {text!r} has {len(tokens)} parts; a scenario value is at most {MAX_DEPTH} deep")
+    many = math.prod(len(t) for t in tokens if isinstance(t, tuple))
+    if many > MAX_TARGETS:
+        raise ConfigError(f"{what}: path {text!r} names {many} values; at most {MAX_TARGETS} at once")
     return tuple(tokens)
 
 
 def _path_text(tokens: Sequence[Token]) -> str:
     out = ""
     for t in tokens:
-        out += f"[{t}]" if isinstance(t, int) else (f".{t}" if out else t)
+        if isinstance(t, tuple):
+            out += "[" + ",".join(map(str, t)) + "]"
+        else:
+            out += f"[{t}]" if isinstance(t, int) else (f".{t}" if out else t)
     return out
 
 
@@ -725,7 +739,18 @@ class _Missing:
 _MISSING = _Missing()
 
 
+def _concrete(tokens: tuple) -> list[tuple]:
+    """The single-index paths of a path with index lists (``links[0,3].mass``: ``links[0].mass``, ``links[3].mass``)."""
+    choices = [t if isinstance(t, tuple) else (t,) for t in tokens]
+    return [tuple(c) for c in itertools.product(*choices)]
+
+
 def _set(data: dict, tokens: tuple, v, where: str) -> None:
+    for one in _concrete(tokens):
+        _set_one(data, one, v, where)
+
+
+def _set_one(data: dict, tokens: tuple, v, where: str) -> None:
     node: Any = data
     for k, tok in enumerate(tokens):
         here = _path_text(tokens[:k + 1])
@@ -812,7 +837,8 @@ def apply(data: dict, values: Mapping[str, Any], source: str = "<memory>", flag:
         msg = V.one_line(str(exc))
         if msg.startswith(f"{source}: "):
             msg = msg[len(source) + 2:]
-        blamed = [(n, t, v) for n, t, v in items if re.search(re.escape(_path_text(t)) + r"(?![A-Za-z0-9_\[])", msg)]
+        blamed = [(n, t, v) for n, t, v in items
+                  if any(re.search(re.escape(_path_text(c)) + r"(?![A-Za-z0-9_\[])", msg) for c in _concrete(t))]
         who = blamed or items
         raise ConfigError(" ".join(f"{flag} {n}={_show(v)}" for n, _, v in who) + f": {msg}") from None
     return new

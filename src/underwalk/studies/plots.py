@@ -360,13 +360,15 @@ def _series_lines(ax, df, varying: list, xv, yv) -> None:
     groups = df.groupby(varying, dropna=False, sort=True).indices
     if len(groups) > MAX_SERIES:
         return
+    label = len(groups) <= 8
+    if label:
+        ax.margins(x=0.1)                      # room for the labels at the right ends
     for values, idx in groups.items():
         idx = np.asarray(idx)[np.argsort(xv[idx], kind="stable")]
         ax.plot(xv[idx], yv[idx], color="0.6", lw=0.8, zorder=1, gid="series")
-        if len(groups) <= 8:
-            ax.margins(x=0.1)                  # room for the labels at the right ends
+        if label:
             vals = values if isinstance(values, tuple) else (values,)
-            text = ", ".join(f"{c}={v:g}" if isinstance(v, (int, float)) else f"{c}={v}" for c, v in zip(varying, vals))
+            text = ", ".join(f"{c}={_fmt(v)}" for c, v in zip(varying, vals))
             ax.annotate(text, (xv[idx][-1], yv[idx][-1]), xytext=(4, 0), textcoords="offset points",
                         fontsize=7, color="0.4", va="center")
 

@@ -537,10 +537,15 @@ def test_progress_on_and_off(monkeypatch):
     with P.progress(5, "reproduce", file=pipe) as bar:
         bar.update(5)
     assert pipe.getvalue() == "" and not bar.enabled
+    with P.progress(5, "reproduce", file=pipe) as bar:
+        bar.write("thesis-lagrange4: 2 runs cached")             # messages still go out when the bar is quiet
+    assert pipe.getvalue() == "thesis-lagrange4: 2 runs cached\n"
     tty = _Tty()
     with P.progress(None, "design", unit="start", file=tty) as bar:
         bar.update(3)
-    assert bar.enabled and "design" in tty.getvalue() and "start" in tty.getvalue()
+        bar.write("start 2 converged")
+    text = tty.getvalue()
+    assert bar.enabled and "design" in text and "start" in text and "start 2 converged\n" in text
 
 
 def test_progress_bad_input(monkeypatch):

@@ -58,7 +58,7 @@ class Progress:
     """A progress bar or, when quiet, an object with the same methods that does nothing.
 
     Use :func:`progress` to make one. Methods: :meth:`update`, :meth:`note`,
-    :meth:`close`; a context manager (closes on exit, also on an exception).
+    :meth:`write`, :meth:`close`; a context manager (closes on exit, also on an exception).
 
     Attributes
     ----------
@@ -77,6 +77,7 @@ class Progress:
         self.enabled = progress_enabled(stream) if enabled is None else bool(enabled)
         self.total = total
         self.n = 0
+        self._stream = stream
         self._bar = None
         if self.enabled:
             from tqdm import tqdm
@@ -96,6 +97,13 @@ class Progress:
         """Show ``text`` after the bar (e.g. ``"3 failed"``); nothing when quiet."""
         if self._bar is not None:
             self._bar.set_postfix_str(text, refresh=False)
+
+    def write(self, text: str) -> None:
+        """Print a line to the bar's stream without breaking the bar (printed also when the bar is quiet)."""
+        if self._bar is not None:
+            self._bar.write(text, file=self._stream)
+        else:
+            print(text, file=self._stream, flush=True)
 
     def close(self) -> None:
         """End the bar (idempotent)."""
@@ -127,7 +135,7 @@ def progress(total: int | None, desc: str, unit: str = "run", file: IO | None = 
     Returns
     -------
     Progress
-        ``update(n)``, ``note(text)``, ``close()``; a context manager.
+        ``update(n)``, ``note(text)``, ``write(text)``, ``close()``; a context manager.
 
     Raises
     ------

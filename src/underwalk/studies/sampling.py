@@ -76,7 +76,7 @@ _CONTROL_WAYS = ({"gain"}, {"k1", "k2"}, {"omega", "zeta"}, {"finite_time"})
 _KEY = r"[A-Za-z_][A-Za-z0-9_]*"
 _SEGMENT = re.compile(rf"({_KEY})((?:\[[0-9]{{1,6}}(?:,[0-9]{{1,6}}){{0,63}}\])*)")
 _INDEX = re.compile(r"\[([0-9,]+)\]")
-_INT = re.compile(r"[+-]?[0-9]{1,18}")
+_INT = re.compile(r"[+-]?[0-9]{1,30}")
 _FLOAT = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]{1,3})?")
 _NONFINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
 _WORD = re.compile(r"[^\x00-\x1f\x7f,=]{1,200}")
@@ -115,7 +115,7 @@ Token = str | int | tuple
 
 
 def parse_path(path: str, what: str = "--set") -> tuple[Token, ...]:
-    """The keys (str) and indices (int) of a PATH, after resolving an alias.
+    """The keys (str), indices (int) and index lists (tuple of int) of a PATH, after resolving an alias.
 
     Parameters
     ----------
@@ -241,8 +241,8 @@ def _grid(lo, hi, step, where: str) -> tuple:
     if not math.isfinite(r) or r + 1 > bound:
         limits.check("sweep_runs", r + 1 if math.isfinite(r) else math.inf, f"{where}: {r + 1:.4g} values")
     k = round(r)
-    # hi counts when it is within round-off of a grid point: 1e-9 of a step is far above the error of
-    # (hi - lo) / step for any decimal input (a few ulps) and far below a step a user would mean
+    # hi counts when (hi - lo) / step is a whole number to a relative 1e-9: far above the round-off of
+    # decimal input (a few ulps, 1e-16 relative) and far below a fraction of a step a user would mean
     last = k if abs(r - k) <= 1e-9 * max(1.0, abs(r)) else math.floor(r)
     count = int(last) + 1
     if all(isinstance(v, int) for v in (lo, hi, step)):

@@ -25,8 +25,10 @@
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 from scipy.integrate import DOP853 as _DOP853
+
+from underwalk.hybrid._metrics import clearance_of, effort_of
 
 # --- guard table columns
 GK_KIND = 0        # K_*
@@ -641,3 +643,144 @@ def along(T, X, npts, pp, same, act, cd):
         for i in range(n):
             A[i, j] = xd[n + i]
     return U, E, dE, den, A
+
+
+# --- the batch: many runs of one module in one call, across the cores (numba threads)
+#: columns of the batch's integer outputs OI (R, BI_SIZE)
+BI_STATUS = 0
+BI_NPTS = 1
+BI_NEV = 2
+BI_NFEV = 3
+BI_ACCEPTED = 4
+BI_REJECTED = 5
+BI_LAST_EVENT = 6             # code of the last event (0: none)
+BI_SIZE = 7
+#: columns of the batch's float outputs OF (R, BF_SIZE)
+BF_T_END = 0
+BF_STEP_LENGTH = 1
+BF_FOOT_HEIGHT_END = 2
+BF_MIN_CLEARANCE = 3          # nan: the foot was never in mid-swing
+BF_MIN_CLEARANCE_T = 4
+BF_MIN_CLEARANCE_X = 5
+BF_MIN_CLEARANCE_Q1 = 6
+BF_MISALIGNMENT_MAX = 7       # nan: no target
+BF_EFFORT = 8
+BF_SIZE = 9
+#: columns of the per-run settings S (R, BS_SIZE)
+BS_T0 = 0
+BS_T_MAX = 1
+BS_RTOL = 2
+BS_ATOL = 3
+BS_H_INIT = 4
+BS_H_MAX = 5
+BS_VMAX = 6                   # BS_VMAX .. BS_MIN_STEP: the lim array of simulate()
+BS_SING_TOL = 7
+BS_MIN_STEP = 8
+BS_STRIKE_DISTANCE = 9
+BS_HAS_TARGET = 10
+BS_SIZE = 11
+
+
+@njit(cache=True, error_model="numpy")
+def _batch_one(r, method, X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_points, max_events, ev_scuff,
+               OI, OF, XE, PT, PV, FE, SC):
+    """Run r of the batch: the phase, then the metrics of StepResult.metrics at its stored points."""
+    n = N
+    m = 2 * n
+    s = S[r]
+    pp = PP[r]
+    cd = CDS[r]
+    npts, T, X, status, nev, EC, ET, EX, EG, st = simulate(
+        method, X0[r], s[BS_T0], s[BS_T_MAX], s[BS_RTOL], s[BS_ATOL], s[BS_H_INIT], s[BS_H_MAX], pp, SAME[r], act,
+        cd, C[r], G[r], gk, GP[r], s[BS_VMAX:BS_MIN_STEP + 1], max_points, max_events)
+    OI[r, BI_STATUS] = status
+    OI[r, BI_NPTS] = npts
+    OI[r, BI_NEV] = nev
+    OI[r, BI_NFEV] = st[0]
+    OI[r, BI_ACCEPTED] = st[1]
+    OI[r, BI_REJECTED] = st[2]
+    OI[r, BI_LAST_EVENT] = EC[nev - 1] if nev > 0 else 0
+    # the scuff times (the summary's "scuffs"), up to the table's width
+    ns = 0
+    for e in range(nev):
+        if EC[e] == ev_scuff and ns < SC.shape[1]:
+            SC[r, ns] = ET[e]
+            ns += 1
+    # torques, outputs and the foot along the stored points, as along() and StepResult.metrics compute them
+    nu = act.shape[0]
+    k = n_outputs(cd)
+    ws = make_work(cd)
+    D = np.empty((n, n))
+    L = np.empty((n, n))
+    h = np.empty(n)
+    f = np.empty(n)
+    acc = np.empty(n)
+    tau = np.empty(nu)
+    y = np.empty(k)
+    dy = np.empty(k)
+    xd = np.empty(m)
+    U = np.empty((nu, npts))
+    FX = np.empty(npts)
+    FY = np.empty(npts)
+    for a in range(nu):
+        PT[r, a] = 0.0
+    for i in range(n):
+        PV[r, i] = 0.0
+    for j in range(npts):
+        x = X[j]
+        rhs_call(T[j], x, pp, SAME[r], act, cd, ws, D, h, L, f, acc, tau, xd)
+        if j == npts - 1:
+            outputs(T[j], x, cd, ws, y, dy)
+            for a in range(k):
+                FE[r, a] = y[a]
+        for a in range(nu):
+            U[a, j] = tau[a]
+            v = abs(tau[a])
+            if v > PT[r, a] or v != v:
+                PT[r, a] = v
+        for i in range(n):
+            v = abs(x[n + i])
+            if v > PV[r, i] or v != v:
+                PV[r, i] = v
+        fp = foot_position(np.ascontiguousarray(x[:n]), pp)
+        FX[j] = fp[0]
+        FY[j] = fp[1]
+    last = npts - 1
+    for i in range(m):
+        XE[r, i] = X[last, i]
+    OF[r, BF_T_END] = T[last]
+    OF[r, BF_STEP_LENGTH] = FX[last]
+    OF[r, BF_FOOT_HEIGHT_END] = FY[last]
+    best, jb = clearance_of(FX, FY, npts, s[BS_STRIKE_DISTANCE])
+    if jb >= 0:
+        OF[r, BF_MIN_CLEARANCE] = best
+        OF[r, BF_MIN_CLEARANCE_T] = T[jb]
+        OF[r, BF_MIN_CLEARANCE_X] = FX[jb]
+        OF[r, BF_MIN_CLEARANCE_Q1] = X[jb, 0]
+    else:
+        for col in range(BF_MIN_CLEARANCE, BF_MIN_CLEARANCE_Q1 + 1):
+            OF[r, col] = np.nan
+    if s[BS_HAS_TARGET] != 0.0:
+        mis = 0.0
+        for i in range(n):
+            v = abs(X[last, i] - TGT[r, i])
+            if v > mis or v != v:
+                mis = v
+        OF[r, BF_MISALIGNMENT_MAX] = mis
+    else:
+        OF[r, BF_MISALIGNMENT_MAX] = np.nan
+    OF[r, BF_EFFORT] = effort_of(T, U, npts)
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def simulate_batch(method, X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_points, max_events, ev_scuff,
+                   OI, OF, XE, PT, PV, FE, SC):
+    """R runs of this module's phase in parallel (one numba thread per core), each as :func:`simulate`
+    and the metrics of a single run: X0 (R, 2N) starts, S (R, BS_SIZE) settings, PP (R, P) plant
+    parameters, SAME (R,) bool, CDS a typed list of R controller data, C (R, N) phase weights,
+    G (R, 2) ground, GP (R, G, 2) guard parameters, TGT (R, N) targets. Outputs (filled): OI, OF,
+    XE (R, 2N) final states, PT (R, m) peak |torque|, PV (R, N) peak |velocity|, FE (R, k) final
+    outputs, SC (R, w) scuff times (nan-padded by the caller); ev_scuff is the scuff's event code."""
+    for r in prange(X0.shape[0]):
+        _batch_one(r, method, X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_points, max_events, ev_scuff,
+                   OI, OF, XE, PT, PV, FE, SC)

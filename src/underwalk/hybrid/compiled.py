@@ -30,7 +30,8 @@ def phase_module(model, controller):
     templates = controller.all_templates()
     key = (model.kernel_path.stem, tuple(str(t) for t in templates))
     mod = templated_module(model, templates + (INTEGRATOR_TEMPLATE,), "underwalk_hyb", _IMPORTS,
-                           extra_sources=(_HERE.parent / "constraints" / "_compiled.py",))
+                           extra_sources=(_HERE.parent / "constraints" / "_compiled.py",
+                                          _HERE / "_metrics.py"))
     if key not in _SEEN and sys.stderr.isatty() and not _machine_code_cached(mod):
         # said on a terminal only: scripts and tests read stderr for messages of their own
         print(f"underwalk: compiling the simulator for {model.name} / {controller.name} (once, 10-20 s;"

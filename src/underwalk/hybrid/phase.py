@@ -21,7 +21,9 @@ from ..model.dynamics import _vec
 from .compiled import phase_module
 from .guards import EVENT_NAMES, STATUS_CODES, guard_table
 
-__all__ = ["PhaseSimulator", "PhaseRun", "Settings", "phase_message"]
+__all__ = ["PhaseSimulator", "PhaseRun", "Settings", "phase_message", "BatchRun", "batch_signature", "run_phase_batch"]
+
+_SCUFF = next(code for code, name in EVENT_NAMES.items() if name == "scuff")
 
 
 @dataclass(frozen=True)
@@ -189,3 +191,118 @@ def phase_message(run: PhaseRun, settings: Settings) -> str:
            10: "the step size collapsed below the minimal step",
            11: f"max |dq| = {vmax:.4g} rad/s exceeded max_velocity = {settings.max_velocity:g}"}.get(run.code, "")
     return f"diverged at t = {t:.6f} s: {why}" if why else f"{run.status} at t = {t:.6f} s"
+
+
+@dataclass
+class BatchRun:
+    """Raw outputs of R phases run in one compiled call (:func:`run_phase_batch`), one row per run.
+
+    The metrics are those of :meth:`underwalk.sim.result.StepResult.metrics`, computed by the same
+    compiled functions at the same stored points (equal bit for bit); arrays are run-major.
+    """
+
+    code: np.ndarray              # (R,) the integrator's ST_* codes
+    status: list                  # (R,) statuses of the vocabulary
+    npts: np.ndarray              # (R,) stored points
+    n_events: np.ndarray
+    last_event: list              # (R,) name of the last event ("" if none)
+    nfev: np.ndarray
+    accepted: np.ndarray
+    rejected: np.ndarray
+    t_end: np.ndarray             # [s]
+    step_length: np.ndarray       # swing-foot x at the end [m]
+    foot_height_end: np.ndarray   # [m]
+    min_clearance: np.ndarray     # [m], nan where the foot was never in mid-swing
+    min_clearance_t: np.ndarray
+    min_clearance_x: np.ndarray
+    min_clearance_q1: np.ndarray
+    misalignment_max: np.ndarray  # [rad], nan without a target
+    effort: np.ndarray            # [N^2 m^2 s]
+    x_end: np.ndarray             # (R, 2n)
+    peak_torque: np.ndarray       # (R, m) [N m]
+    peak_velocity: np.ndarray     # (R, n) [rad/s]
+    final_output: np.ndarray      # (R, k)
+    scuffs: np.ndarray            # (R, w) scuff times, nan-padded
+
+
+def batch_signature(phase: PhaseSimulator) -> tuple:
+    """What phases must share to run in one :func:`run_phase_batch` call (module, guards, integrator, sizes)."""
+    s = phase.settings
+    cd_shape = tuple((np.asarray(a).dtype.str, np.asarray(a).ndim) for a in phase.cd)
+    return (phase.mod.__name__, phase.gk.tobytes(), phase.gk.shape, s.integrator, s.max_points, phase.plant.p.size,
+            tuple(phase.act), cd_shape)
+
+
+def run_phase_batch(phases, x0, t_max, *, t0: float = 0.0, strike_distance=0.05, target=None,
+                    scuff_width: int = 8) -> BatchRun:
+    """Run ``phases[r]`` from ``x0[r]`` to a stopping guard or ``t_max[r]``, all in one compiled call.
+
+    The phases (each a :class:`PhaseSimulator`, any parameters, gains, constraints and guard
+    offsets) must share :func:`batch_signature`; the runs go to numba's threads (one per core,
+    ``NUMBA_NUM_THREADS``), each exactly as :meth:`PhaseSimulator.run` would integrate it.
+
+    Parameters
+    ----------
+    phases : sequence of PhaseSimulator (R,)
+    x0 : array (R, 2n)
+    t_max : float or array (R,) [s]
+    strike_distance : float or array (R,) [m]
+        The mid-swing window of the clearance metric.
+    target : array (R, n) or None
+        End postures for the misalignment metric (rows of nan: no target).
+    """
+    from numba import typed
+
+    phases = list(phases)
+    R = len(phases)
+    if R == 0:
+        raise ParameterError("run_phase_batch: no phases")
+    sig = batch_signature(phases[0])
+    for i, ph in enumerate(phases):
+        if batch_signature(ph) != sig:
+            raise ParameterError(f"run_phase_batch: phase {i} has another module, guard table or integrator than"
+                                 " phase 0 (group the runs by batch_signature)")
+    first = phases[0]
+    M = first.mod                      # the column numbers BS_*, BI_*, BF_* are the template's
+    n = first.plant.n
+    x0 = np.ascontiguousarray(np.asarray(x0, dtype=np.float64).reshape(R, 2 * n))
+    S = np.empty((R, M.BS_SIZE))
+    S[:, M.BS_T0] = t0
+    S[:, M.BS_T_MAX] = np.broadcast_to(np.asarray(t_max, dtype=np.float64), (R,))
+    if not np.all(np.isfinite(S[:, M.BS_T_MAX]) & (S[:, M.BS_T_MAX] > t0)):
+        raise ParameterError(f"run_phase_batch: every t_max must be finite and > t0 = {t0!r}")
+    S[:, M.BS_STRIKE_DISTANCE] = np.broadcast_to(np.asarray(strike_distance, dtype=np.float64), (R,))
+    TGT = np.full((R, n), np.nan) if target is None else np.ascontiguousarray(np.asarray(target, dtype=np.float64))
+    S[:, M.BS_HAS_TARGET] = np.all(np.isfinite(TGT), axis=1)
+    for r, ph in enumerate(phases):
+        st = ph.settings
+        S[r, M.BS_RTOL], S[r, M.BS_ATOL], S[r, M.BS_H_INIT], S[r, M.BS_H_MAX] = st.rtol, st.atol, 0.0, st.max_step
+        S[r, M.BS_VMAX], S[r, M.BS_SING_TOL], S[r, M.BS_MIN_STEP] = st.max_velocity, st.singular_tol, st.min_step
+    PP = np.ascontiguousarray(np.stack([ph.plant.p for ph in phases]), dtype=np.float64)
+    SAME = np.array([ph.same for ph in phases], dtype=np.bool_)
+    C = np.ascontiguousarray(np.stack([ph.c for ph in phases]))
+    G = np.ascontiguousarray(np.stack([ph.ground for ph in phases]))
+    GP = np.ascontiguousarray(np.stack([ph.gp for ph in phases]))
+    CDS = typed.List([ph.cd for ph in phases])
+    m = first.act.size
+    k = int(M.n_outputs(first.cd))
+    OI = np.zeros((R, M.BI_SIZE), dtype=np.int64)
+    OF = np.empty((R, M.BF_SIZE))
+    XE = np.empty((R, 2 * n))
+    PT = np.empty((R, m))
+    PV = np.empty((R, n))
+    FE = np.full((R, k), np.nan)
+    SC = np.full((R, scuff_width), np.nan)
+    method = M.M_DP5 if first.settings.integrator == "DP5" else M.M_DOP853
+    M.simulate_batch(method, x0, S, PP, SAME, first.act, CDS, C, G, first.gk, GP, TGT, first.settings.max_points, 64,
+                     _SCUFF, OI, OF, XE, PT, PV, FE, SC)
+    codes = OI[:, M.BI_STATUS]
+    return BatchRun(
+        code=codes, status=[STATUS_CODES[int(c)] for c in codes], npts=OI[:, M.BI_NPTS], n_events=OI[:, M.BI_NEV],
+        last_event=[EVENT_NAMES.get(int(e), "") for e in OI[:, M.BI_LAST_EVENT]], nfev=OI[:, M.BI_NFEV],
+        accepted=OI[:, M.BI_ACCEPTED], rejected=OI[:, M.BI_REJECTED], t_end=OF[:, M.BF_T_END],
+        step_length=OF[:, M.BF_STEP_LENGTH], foot_height_end=OF[:, M.BF_FOOT_HEIGHT_END],
+        min_clearance=OF[:, M.BF_MIN_CLEARANCE], min_clearance_t=OF[:, M.BF_MIN_CLEARANCE_T],
+        min_clearance_x=OF[:, M.BF_MIN_CLEARANCE_X], min_clearance_q1=OF[:, M.BF_MIN_CLEARANCE_Q1],
+        misalignment_max=OF[:, M.BF_MISALIGNMENT_MAX],
+        effort=OF[:, M.BF_EFFORT], x_end=XE, peak_torque=PT, peak_velocity=PV, final_output=FE, scuffs=SC)

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..hybrid._metrics import clearance_of, effort_of
 from ..hybrid.status import STATUSES  # the one status vocabulary (re-exported here)
 
 __all__ = ["Event", "StepResult", "STATUSES"]
@@ -121,7 +122,9 @@ class StepResult:
         ``min_clearance`` is the lowest swing-foot height in mid-swing: at least
         the strike distance ahead of where the foot started and not yet in the
         strike window. ``effort`` is the integral of the summed squared torques
-        [N^2 m^2 s] by the trapezoidal rule on the integrator's steps.
+        [N^2 m^2 s] by the trapezoidal rule on the integrator's steps. Both are
+        computed by the compiled functions the batch uses (:mod:`underwalk.hybrid._metrics`),
+        so a batch run's metrics equal the single run's bit for bit.
         ``misalignment`` is the end posture minus the target end posture [rad].
         """
         names = list(self.model.coords.names)
@@ -135,11 +138,11 @@ class StepResult:
         }
         # mid-swing: farther than the strike distance from where the foot lifted off, and not
         # yet in the strike window (the foot starts and ends at the ground by design)
-        d = self.strike_distance
-        swing = (foot[0] >= foot[0, 0] + d) & (foot[0] < d)
-        if swing.any():
-            j = int(np.argmin(np.where(swing, foot[1], np.inf)))
-            out["min_clearance"] = float(foot[1, j])
+        fx = np.ascontiguousarray(foot[0])
+        best, j = clearance_of(fx, np.ascontiguousarray(foot[1]), fx.size, float(self.strike_distance))
+        if j >= 0:
+            j = int(j)
+            out["min_clearance"] = float(best)
             out["min_clearance_at"] = {"t": float(self.t[j]), "x": float(foot[0, j]),
                                        "q1": float(self.q[0, j])}
         else:
@@ -155,7 +158,8 @@ class StepResult:
         act = [names[i] for i in self.model.actuated_indices]
         if self.tau.size:
             out["peak_torque"] = dict(zip(act, np.abs(self.tau).max(axis=1).tolist()))
-            out["effort"] = float(np.trapezoid(np.sum(self.tau ** 2, axis=0), self.t)) if self.t.size > 1 else 0.0
+            tau = np.ascontiguousarray(self.tau, dtype=np.float64)
+            out["effort"] = float(effort_of(np.ascontiguousarray(self.t, dtype=np.float64), tau, self.t.size))
         else:
             out["peak_torque"] = {}
             out["effort"] = 0.0

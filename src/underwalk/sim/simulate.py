@@ -180,7 +180,7 @@ def project_velocities(constraints, q, dq) -> np.ndarray:
     return dq
 
 
-def _message(status, t, stop, x, n, stats, t_max, events=(), gains=None):
+def _message(status, t, stop, x, n, stats, t_max, last_event="", gains=None):
     if status == "foot_strike":
         return f"foot strike at t = {t:.6f} s"
     if status == "phase_end":
@@ -189,8 +189,7 @@ def _message(status, t, stop, x, n, stats, t_max, events=(), gains=None):
         return (f"the swing foot went below the ground at t = {t:.6f} s, before the strike window"
                 f" (x < {stop.strike_distance:g} m); try other constraint functions or scuff = 'continue'")
     if status == "fall":
-        last = events[-1].name if events else ""
-        if last == "fall_hip":
+        if last_event == "fall_hip":
             return f"the walker fell at t = {t:.6f} s: the hip dropped below hip_min = {stop.hip_min:g} m"
         return (f"the walker fell at t = {t:.6f} s: q1 turned back (dq1 changed sign); try a larger dq1"
                 " or set stop.q1_reverse = false")
@@ -238,7 +237,7 @@ class Simulator:
     def __init__(self, model, constraints, gains: Gains, stop: StopRule | None = None,
                  t_max: float = 1.0, rtol: float = 1e-9, atol: float = 1e-9, max_step: float = 2e-3,
                  controller_model=None, max_points: int = 200_000, phase=None, slope: float = 0.0,
-                 finite_time=None):
+                 finite_time=None, method: str = "auto"):
         from ..control import VirtualConstraintController
         from ..hybrid import PhaseSimulator, Settings, stop_guards
 
@@ -262,7 +261,8 @@ class Simulator:
         self.controller = VirtualConstraintController(ctrl, constraints, self.gains, phase=phase,
                                                       finite_time=finite_time)
         self.settings = Settings(rtol=self.rtol, atol=self.atol, max_step=self.max_step, max_points=self.max_points,
-                                 max_velocity=float(stop.max_velocity), singular_tol=float(stop.singular_tol))
+                                 max_velocity=float(stop.max_velocity), singular_tol=float(stop.singular_tol),
+                                 method=method)
         self.phase = PhaseSimulator(model, self.controller, stop_guards(model, stop), self.settings, slope=slope)
         self.same = self.phase.same
         # what the run was asked to do, built once (dataclasses.asdict costs ~0.3 ms a call)
@@ -291,7 +291,7 @@ class Simulator:
             model=model, t=run.t, x=run.x, tau=run.tau, error=run.error, derror=run.derror,
             decoupling=run.decoupling, events=events, status=status,
             message=_message(status, float(run.t[-1]), self.stop, run.x[:, -1], model.n, stats, self.t_max,
-                             events, self.gains),
+                             events[-1].name if events else "", self.gains),
             label=label, target_end=target_end, stats=stats,
             error_names=self.controller.output_names,
             options={**self._options, "gains": dict(self._options["gains"]), "stop": dict(self._options["stop"]),

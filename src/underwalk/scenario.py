@@ -113,7 +113,9 @@ _SCHEMA = {
              "phase_end": _num(unit="rad"), "hip_min": _num(lo=0.0, unit="m"), "q1_reverse": lambda w, v: V.flag(v, w),
              "max_velocity": _num(lo=0.0, lo_open=True, unit="rad/s"), "singular_tol": _num(lo=0.0)},
     "run": {"t_max": _num(lo=0.0, lo_open=True, unit="s"), "rtol": _num(lo=RTOL_MIN, hi=1.0),
-            "atol": _num(lo=0.0, lo_open=True), "max_step": _num(lo=0.0, lo_open=True, unit="s")},
+            "atol": _num(lo=0.0, lo_open=True), "max_step": _num(lo=0.0, lo_open=True, unit="s"),
+            # the integrator (underwalk.hybrid.Settings.method): auto, DP5 (Dormand-Prince 5(4)) or DOP853
+            "method": lambda w, v: V.choice(v, w, ("auto", "DP5", "DOP853"))},
     "target": {"end": _vec},
     # walking (underwalk walk / gait): the ground and the number of steps
     "ground": {"slope": _num(lo=-1.5, hi=1.5, unit="rad"), "mu": _num(lo=0.0, lo_open=True)},
@@ -456,7 +458,7 @@ class Scenario:
                 if key not in _SCHEMA["run"]:
                     raise ConfigError(f"{src}: unknown run option {key!r} (allowed: {', '.join(_SCHEMA['run'])})")
                 _SCHEMA["run"][key](f"{key} (override)", val)
-                run[key] = float(val)
+                run[key] = val if key == "method" else float(val)
             _check_steps({"run": run}, src, self.method,
                          ("t_max (override)" if t_max is not None else "run.t_max",
                           "max_step (override)" if "max_step" in kwargs else "run.max_step"))
@@ -478,39 +480,40 @@ class Scenario:
         if self.method == "passive":
             raise ConfigError(f"{self.source}: scenario.method = 'passive' has no constraints to simulate a"
                               f" controlled step with; walk it: underwalk walk {self.name} --steps 1")
-        from .sim.simulate import Simulator, StopRule, project_velocities
+        sim, q0, dq0, target, label = self.step_setup(dq1, gain, t_max, stop_overrides, label, **kwargs)
+
+        def go():
+            return sim.run(q0, dq0, target_end=target, label=label)
+
+        return go
+
+    def step_setup(self, dq1: float | None = None, gain: float | None = None, t_max: float | None = None,
+                   stop_overrides: dict | None = None, label: str | None = None, **kwargs):
+        """The prepared pieces of a three-constraint step: ``(Simulator, q0, dq0, target_end, label)``.
+
+        What :meth:`prepare` runs, and what the batch (:mod:`underwalk.studies.batch`) groups
+        runs by: every value is checked here, before anything is simulated.
+        """
+        if self.method in ("embedding", "passive"):
+            raise ConfigError(f"{self.source}: scenario.method = {self.method!r} has no three-constraint step")
+        from .sim.simulate import Simulator, StopRule
 
         run = self._overrides(dq1, gain, t_max, kwargs)
         d = self.data
         model = self.robot()
         cset = self.constraints()
-        ini = d["initial"]
-        q0 = np.array(ini["q"], dtype=float)
-        dq0 = np.array(ini["dq"], dtype=float)
-        for key, arr in (("initial.q", q0), ("initial.dq", dq0)):
-            if arr.size != model.n:
-                raise ConfigError(f"{self.source}: {key} has {arr.size} entries; {model.name} has {model.n}")
-        if dq1 is not None:
-            dq0[0] = float(dq1)
         ctl = dict(d.get("control", {}))
         k = len(cset.indices)
         stop_d = dict(d.get("stop", {}))
         stop_d.update(stop_overrides or {})
         try:
-            if ini.get("project", False):
-                dq0 = project_velocities(cset, q0, dq0)
             gains = gains_from(ctl, k, gain)
             stop = StopRule(**stop_d)
         except ConfigError:
             raise
         except UnderwalkError as exc:
             raise ConfigError(f"{self.source}: {exc}") from None
-        vmax = float(np.abs(dq0).max())
-        if vmax > stop.max_velocity:
-            j = int(np.argmax(np.abs(dq0)))
-            who = "dq1 (override)" if (j == 0 and dq1 is not None) else f"initial.dq[{j}]"
-            raise ConfigError(f"{self.source}: {who} = {dq0[j]:g} rad/s is above stop.max_velocity ="
-                              f" {stop.max_velocity:g} rad/s: the run would end at once as diverged")
+        q0, dq0 = self.initial_state(cset, stop.max_velocity, dq1)
         target = d.get("target", {}).get("end")
         if label is None:
             if "omega" in ctl and gain is None:
@@ -529,10 +532,33 @@ class Scenario:
         if target is not None and len(target) != model.n:
             raise ConfigError(f"{self.source}: target.end has {len(target)} entries; {model.name} has {model.n}")
 
-        def go():
-            return sim.run(q0, dq0, target_end=target, label=label)
+        return sim, q0, dq0, target, label
 
-        return go
+    def initial_state(self, cset, max_velocity: float, dq1: float | None = None):
+        """The start ``(q0, dq0)`` of ``[initial]`` (projected on the constraints ``cset`` if asked), checked."""
+        from .sim.simulate import project_velocities
+
+        model = self.robot()
+        ini = self.data["initial"]
+        q0 = np.array(ini["q"], dtype=float)
+        dq0 = np.array(ini["dq"], dtype=float)
+        for key, arr in (("initial.q", q0), ("initial.dq", dq0)):
+            if arr.size != model.n:
+                raise ConfigError(f"{self.source}: {key} has {arr.size} entries; {model.name} has {model.n}")
+        if dq1 is not None:
+            dq0[0] = float(dq1)
+        if ini.get("project", False):
+            try:
+                dq0 = project_velocities(cset, q0, dq0)
+            except UnderwalkError as exc:
+                raise ConfigError(f"{self.source}: {exc}") from None
+        vmax = float(np.abs(dq0).max())
+        if vmax > max_velocity:
+            j = int(np.argmax(np.abs(dq0)))
+            who = "dq1 (override)" if (j == 0 and dq1 is not None) else f"initial.dq[{j}]"
+            raise ConfigError(f"{self.source}: {who} = {dq0[j]:g} rad/s is above stop.max_velocity ="
+                              f" {max_velocity:g} rad/s: the run would end at once as diverged")
+        return q0, dq0
 
     def _prepare_embedding(self, dq1, gain, t_max, stop_overrides, label, **kwargs):
         from .embedding import build_controller, run_embedding

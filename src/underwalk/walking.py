@@ -79,7 +79,8 @@ def walker_from_scenario(sc, *, steps: int | None = None, slope: float | None = 
             if ini.get("project", False):
                 dq0 = project_velocities(cset, q0, dq0)
         settings = Settings(rtol=float(run["rtol"]), atol=float(run["atol"]), max_step=float(run["max_step"]),
-                            max_velocity=float(stop.max_velocity), singular_tol=float(stop.singular_tol))
+                            max_velocity=float(stop.max_velocity), singular_tol=float(stop.singular_tol),
+                            method=str(run.get("method", "auto")))
         plant, phase = model, None
         if "realloop" in d or realloop:
             from .hybrid.sampled import realloop_phase

@@ -412,9 +412,9 @@ def test_sweep_reports_foreign_files_and_never_truncates_the_table(tmp_path, cap
 
 
 def test_resume_key_covers_robot_parts_and_constraints(tmp_path, monkeypatch):
-    from underwalk.report import runs
     from underwalk.report.reproduce import RunSpec
     from underwalk.robots import parts
+    from underwalk.studies import keys
 
     p = tmp_path / "s.toml"
     p.write_text(L4)
@@ -430,7 +430,7 @@ def test_resume_key_covers_robot_parts_and_constraints(tmp_path, monkeypatch):
     edited = tmp_path / "ctu.toml"
     edited.write_text(parts.ctu_parts_path().read_text().replace("mass = 0.151", "mass = 0.251"))
     monkeypatch.setattr(parts, "ctu_parts_path", lambda: edited)
-    runs._FINGERPRINTS.clear()
+    keys._FINGERPRINTS.clear()
     k_parts = spec.key()
     assert len({k0, k_robot, k_cons, k_parts}) == 4
 

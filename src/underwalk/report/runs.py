@@ -24,115 +24,20 @@ Editing any of these makes resumed sweeps recompute the affected runs.
 from __future__ import annotations
 
 import csv
-import functools
-import hashlib
 import io
 import json
 import math
 from pathlib import Path
 
-import numpy as np
+from ..studies.keys import content_hash, scenario_fingerprint, source_hash
 
 __all__ = ["content_hash", "source_hash", "scenario_fingerprint", "read_stored_run", "write_sweep_table",
            "SWEEP_COLUMNS"]
-
-#: underwalk sub-packages that do not change a run's numbers (left out of :func:`source_hash`)
-_PRESENTATION = ("cli", "report", "viz", "web", "export")
 
 #: columns of ``sweep.csv``
 SWEEP_COLUMNS = ["dq1", "gain", "t_max", "status", "t_end", "step_length", "min_clearance", "misalignment_max",
                  "effort", "message", "scenario", "no_strike", "key"]
 _IDENTITY = ("scenario", "dq1", "gain", "t_max", "no_strike")
-
-
-def _canonical(obj):
-    if isinstance(obj, dict):
-        return {str(k): _canonical(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_canonical(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return {"dtype": obj.dtype.str, "shape": list(obj.shape), "data": obj.tobytes().hex()}
-    if isinstance(obj, (float, np.floating)):
-        return float(obj).hex()                 # exact, and NaN/inf representable
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, Path):
-        return str(obj)
-    return obj
-
-
-def content_hash(*parts) -> str:
-    """SHA-256 (hex) of ``parts``: bytes, text, arrays, or JSON-like values (dicts, lists, numbers).
-
-    Each part is length-prefixed, so different splits of the same content
-    never collide; floats are hashed exactly (their hex form), dict keys in
-    sorted order.
-    """
-    h = hashlib.sha256()
-    for part in parts:
-        if isinstance(part, bytes):
-            raw = b"b" + part
-        elif isinstance(part, str):
-            raw = b"s" + part.encode()
-        else:
-            raw = b"j" + json.dumps(_canonical(part), sort_keys=True, separators=(",", ":")).encode()
-        h.update(len(raw).to_bytes(8, "little"))
-        h.update(raw)
-    return h.hexdigest()
-
-
-@functools.lru_cache(maxsize=1)
-def source_hash() -> str:
-    """:func:`content_hash` of underwalk's simulation path: every ``.py`` and ``.toml`` file of the package
-    except those of ``cli``, ``report``, ``viz``, ``web`` and ``export`` (relative path and bytes, sorted)."""
-    root = Path(__file__).resolve().parent.parent
-    items = []
-    for p in sorted(root.rglob("*")):
-        rel = p.relative_to(root)
-        if p.suffix not in (".py", ".toml") or rel.parts[0] in _PRESENTATION or "__pycache__" in rel.parts:
-            continue
-        try:
-            items += [str(rel), p.read_bytes()]
-        except OSError:
-            continue
-    return content_hash(*items)
-
-
-_FINGERPRINTS: dict = {}
-
-
-def scenario_fingerprint(scenario) -> str:
-    """:func:`content_hash` of what a scenario decides: its values, the robot data and the constraints.
-
-    Raises
-    ------
-    ConfigError
-        The scenario cannot be read (the message names the file).
-    """
-    from ..robots.parts import ctu_parts_path
-    from ..scenario import load_scenario
-
-    sc = load_scenario(scenario)
-    try:
-        parts_bytes = ctu_parts_path().read_bytes()
-    except OSError:
-        parts_bytes = b""
-    memo = content_hash(sc.source, sc.data, parts_bytes)
-    if memo in _FINGERPRINTS:
-        return _FINGERPRINTS[memo]
-    model = sc.robot()
-    robot = {"name": model.name, "coords": list(model.coords.names), "p": np.asarray(model.p, dtype=float),
-             "actuated": list(model.actuated_indices)}
-    cons = {}
-    preset = str(sc.data.get("constraints", {}).get("preset", "")).strip().lower().replace("_", "-")
-    if sc.method != "embedding" and preset != "embedding-refit":     # (refit: decided by the sources alone)
-        cset = sc.constraints()
-        br, nbr, cf = cset.packed()
-        cons = {"indices": list(cset.indices), "breaks": np.asarray(br, dtype=float),
-                "pieces": np.asarray(nbr, dtype=np.int64), "coefs": np.asarray(cf, dtype=float)}
-    fp = content_hash(sc.data, robot, parts_bytes, cons)
-    _FINGERPRINTS[memo] = fp
-    return fp
 
 
 _SUMMARY_FIELDS = {"status": str, "message": str, "t_end": "num", "step_length": "num", "effort": "num",

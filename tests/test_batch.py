@@ -1,0 +1,99 @@
+"""The batch API (underwalk.studies.batch): many runs in one compiled call equal the single runs bit for bit.
+
+A batch run goes through the same compiled phase with the same settings as
+:meth:`Scenario.run`, stores the same points and computes its metrics with the
+same compiled functions, so equality is exact (no tolerance): any difference
+would mean the batch simulates something else.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from underwalk.errors import ConfigError
+from underwalk.scenario import load_scenario
+from underwalk.studies.batch import METRICS, prepare_points, run_batch
+
+
+def _same(a, b) -> bool:
+    if a is None or b is None:
+        return (a is None or (isinstance(a, float) and math.isnan(a))) and \
+            (b is None or (isinstance(b, float) and math.isnan(b)))
+    return a == b or (math.isnan(a) and math.isnan(b))
+
+
+def _check_equal(res, r, single):
+    sm = single.summary()
+    assert res.status[r] == sm["status"]
+    assert res.message[r] == sm["message"]
+    assert np.array_equal(res.x_end[r], single.x[:, -1])
+    for name in ("t_end", "step_length", "effort", "min_clearance", "misalignment_max"):
+        assert _same(float(getattr(res, name)[r]), sm[name]), (r, name, getattr(res, name)[r], sm[name])
+    assert res.peak_torque[r] == max(sm["peak_torque"].values())
+    assert res.peak_velocity[r] == max(sm["peak_velocity"].values())
+    assert res.nfev[r] == single.stats["nfev"]
+    assert np.array_equal(res.peak_torques[r], np.array(list(sm["peak_torque"].values())))
+    assert np.array_equal(res.final_error[r], np.array(list(sm["final_error"].values())))
+
+
+def test_batch_equals_single_runs_bit_for_bit():
+    # the thesis grid's corners and middle, both gains, and values that end otherwise: a scuff
+    # (the hip swung back fast), a time limit, another strike distance, another method, pole placement
+    sc = load_scenario("thesis-lagrange4")
+    points = [{"dq1": d, "gain": g} for g in (100.0, 1000.0) for d in (0.5, 1.25, 2.0)]
+    points += [{"dq1": 1.0, "initial.dq[1]": -40.0}, {"dq1": 1.5, "t_max": 0.05},
+               {"dq1": 1.5, "stop.strike_distance": 0.08}, {"dq1": 1.0, "run.method": "DOP853"},
+               {"control.omega": 30.0, "dq1": 1.2}]
+    res = run_batch(sc, points)
+    assert len(res) == len(points)
+    statuses = set(res.status)
+    assert {"foot_strike", "scuff", "time_limit"} <= statuses, statuses
+    for r, p in enumerate(points):
+        from underwalk.scenario import Scenario
+        from underwalk.studies.sampling import apply
+
+        single = Scenario(apply(sc.data, p, sc.source), sc.source).run()
+        _check_equal(res, r, single)
+
+
+def test_batch_order_and_grouping_do_not_change_results():
+    # the same points shuffled and repeated: every run's numbers are its own (threads share nothing)
+    sc = load_scenario("thesis-lagrange4")
+    points = [{"dq1": d, "gain": g} for g in (100.0, 1000.0) for d in np.linspace(0.6, 1.9, 6)]
+    a = run_batch(sc, points)
+    rng = np.random.default_rng(3)
+    order = rng.permutation(len(points))
+    b = run_batch(sc, [points[i] for i in order] * 2)
+    for j, i in enumerate(list(order) * 2):
+        assert b.status[j] == a.status[i]
+        assert np.array_equal(b.x_end[j], a.x_end[i])
+        assert b.effort[j] == a.effort[i]
+
+
+def test_frame_has_inputs_status_and_metrics():
+    res = run_batch("thesis-lagrange4", [{"dq1": 1.0}, {"dq1": 1.5, "gain": 1000.0}])
+    df = res.frame()
+    assert list(df["dq1"]) == [1.0, 1.5]
+    assert df["gain"].isna().tolist() == [True, False]
+    assert set(METRICS) <= set(df.columns)
+    assert list(df["status"]) == list(res.status)
+    rows = res.rows()
+    assert rows[1]["inputs"] == {"dq1": 1.5, "gain": 1000.0} and rows[1]["status"] == res.status[1]
+
+
+def test_points_sharing_a_simulator_are_grouped():
+    pr = prepare_points("thesis-lagrange4", [{"dq1": d} for d in (1.0, 1.2, 1.4)] + [{"gain": 1000.0}])
+    assert len({p.group for p in pr}) == 2
+    assert pr[0].sim is pr[1].sim is pr[2].sim and pr[3].sim is not pr[0].sim
+
+
+def test_bad_point_and_unsupported_scenario_messages():
+    with pytest.raises(ConfigError, match=r"control\.gain.*-5"):
+        run_batch("thesis-lagrange4", [{"dq1": 1.0}, {"gain": -5.0}])
+    with pytest.raises(ConfigError, match="embedding.*one at a time"):
+        run_batch("thesis-embedding", [{}])
+    with pytest.raises(ConfigError, match="no points"):
+        run_batch("thesis-lagrange4", [])

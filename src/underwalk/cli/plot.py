@@ -18,8 +18,11 @@ def _save(fig, out, dpi: float) -> None:
 
     from ..errors import ConfigError
 
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=out.suffix, dir=out.parent)
-    os.close(fd)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=out.suffix, dir=out.parent)
+        os.close(fd)
+    except OSError as exc:
+        raise ConfigError(f"--out {out}: cannot write in {out.parent} ({exc.strerror or exc})") from None
     try:
         fig.savefig(tmp, dpi=dpi, format=out.suffix[1:].lower())
         os.chmod(tmp, 0o644)
@@ -33,11 +36,12 @@ def _save(fig, out, dpi: float) -> None:
 
 
 def _run(args) -> int:
+    import os
     from pathlib import Path
 
     from .. import _validate as V
     from ..errors import ConfigError
-    from ..sim.io import to_jsonable
+    from ..sim.io import prepare_out_dir, to_jsonable
     from ..studies.db import StudyDB
     from ..studies.plots import choose_plot, draw
 
@@ -45,6 +49,9 @@ def _run(args) -> int:
     if out.suffix.lower() not in FORMATS:
         raise ConfigError(f"--out {args.out}: the suffix says the format: {', '.join(FORMATS)}"
                           f" (not {out.suffix or 'a name without suffix'})")
+    if len(os.fsencode(out.name)) > 255:
+        raise ConfigError(f"--out {str(out)[:80]}...: the file name is too long (at most 255 bytes)")
+    prepare_out_dir(out.parent, "--out (its folder)")        # too long, under a file, not writable: before any work
     if out.is_dir():
         raise ConfigError(f"--out {args.out}: is a directory (give a file name such as fig.png)")
     dpi = V.number(args.dpi, "--dpi", lo=20.0, hi=1200.0)
@@ -59,10 +66,6 @@ def _run(args) -> int:
         raise ConfigError(f"{args.study}: none of its {total} runs matches "
                           + " ".join(f"--where {w!r}" for w in where))
     choice = choose_plot(frame, meta, args.x, args.y, args.color, source=str(args.study))
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(f"--out {args.out}: cannot create the folder {out.parent} ({exc.strerror or exc})") from None
     fig = draw(choice, frame, meta, source=str(args.study))
     _save(fig, out, dpi)
     counts = {str(k): int(v) for k, v in frame["status"].value_counts().items()}

@@ -364,8 +364,9 @@ def test_cli_checks_out_before_reading_the_study(tmp_path, capsys):
     (tmp_path / "afile").write_text("x")
     (tmp_path / "adir.png").mkdir()
     missing = str(tmp_path / "none.sqlite")             # --out is checked first: the study is not opened
-    for out, message in ((tmp_path / "afile" / "x.png", "--out (its folder) = .*afile: exists and is not a directory"),
+    for out, message in ((tmp_path / "afile" / "x.png", r"--out \(its folder\) = .*afile: exists and is not a directory"),
                          (tmp_path / "adir.png", r"adir\.png: is a directory"),
                          (tmp_path / ("e" * 300 + ".png"), "the file name is too long")):
         assert _main([missing, "--x", "dq1", "--out", str(out)]) == 2
-        assert re.search(message, capsys.readouterr().err)
+        err = capsys.readouterr().err
+        assert re.search(message, err), err

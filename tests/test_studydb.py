@@ -242,6 +242,11 @@ def test_new_input_column(tmp_path):
         assert pd.isna(frame.loc[frame.key == "k000", "robot.links[0].mass"].item())
         assert [r["key"] for r in other.rows("robot.links[0].mass>=0.25")] == ["k001"]
         assert [r["key"] for r in other.rows("variant=soft")] == ["k002"]
+        db.put([_row(3, dq1="fast")])                                 # a text in a number column
+        assert db.get(["k003"])["k003"]["inputs"] == {"dq1": "fast"}
+        assert "k003" not in {r["key"] for r in db.rows("dq1>0")}      # SQLite orders text above numbers
+        assert "k003" in {r["key"] for r in db.rows("dq1!=1")}
+        db.delete(["k003"])
         for bad, why in (('a"b', "quotes"), ("a\nb", "control"), ("dq1>0", "quotes"), ("status", "fixed column"),
                          ("DQ1", "only in case"), ("", "non-empty"), (" x", "spaces")):
             with pytest.raises(ConfigError, match=why):

@@ -47,6 +47,7 @@ import re
 import sqlite3
 import tempfile
 import time
+from collections.abc import Iterable
 from numbers import Integral, Real
 from pathlib import Path
 
@@ -55,7 +56,7 @@ import numpy as np
 from ..errors import ConfigError, ParameterError
 
 __all__ = ["StudyDB", "METRICS", "SCHEMA_VERSION", "FIXED_COLUMNS", "SUCCESS_STATUSES", "parse_filter",
-           "BUSY_TIMEOUT_S", "REL_TOL", "ABS_TOL"]
+           "BUSY_TIMEOUT_S", "REL_TOL", "ABS_TOL", "Where"]
 
 #: the schema this module reads and writes (``meta.schema``)
 SCHEMA_VERSION = 1
@@ -95,6 +96,9 @@ _MAX_NAME = 200
 _KEY_FILE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,199}$")
 _EXPR = re.compile(r"^\s*(?P<name>[^=<>!]+?)\s*(?P<op>==|!=|<=|>=|=|<|>)\s*(?P<value>.*?)\s*$", re.S)
 _OPS = ("=", "==", "!=", "<", "<=", ">", ">=")
+
+#: a filter: a condition text ``NAME OP VALUE``, a dict ``{column: value or values}``, or a list of them (AND)
+Where = str | dict | list | tuple | None
 
 
 def _q(name: str) -> str:
@@ -141,7 +145,7 @@ def _status_names() -> dict:
     return {**STATUSES, **WALK_STATUSES}
 
 
-def parse_filter(expr, columns: dict[str, str], source: str = "where") -> list[tuple[str, str, list]]:
+def parse_filter(expr: Where, columns: dict[str, str], source: str = "where") -> list[tuple[str, str, list]]:
     """Parse filter conditions into ``(column, op, values)`` triples, checked against ``columns``.
 
     Parameters
@@ -265,7 +269,8 @@ def _sql_condition(name: str, op: str, values: list, kind: str) -> tuple[str, li
         return (equal if op == "=" else f"({c} IS NULL OR NOT {equal})"), params
     v = values[0]
     bound = {"<": v - tol(v), "<=": v + tol(v), ">": v + tol(v), ">=": v - tol(v)}[op]
-    return f"{c} {op} ?", [bound]
+    # SQLite orders any text above every number: a text stored in a number column is never "> 5"
+    return f"({c} {op} ? AND typeof({c}) IN ('integer', 'real'))", [bound]
 
 
 class StudyDB:
@@ -296,7 +301,7 @@ class StudyDB:
     ...     frame = db.dataframe(where=["status=foot_strike", "dq1>=1.0"])
     """
 
-    def __init__(self, path, *, create: bool = True, source: str = "--db"):
+    def __init__(self, path: str | os.PathLike, *, create: bool = True, source: str = "--db"):
         self.path = Path(path)
         self.source = source
         self._label = f"{source} {path}" if source else str(path)
@@ -518,7 +523,7 @@ class StudyDB:
                   None if traj is None else Path(traj).as_posix(), inputs_json, time.time()]
         return values + [_column_value(inputs.get(n)) for n in names], inputs
 
-    def put(self, rows: list[dict]) -> int:
+    def put(self, rows: Iterable[dict]) -> int:
         """Write runs in one transaction (``INSERT OR REPLACE`` by key): all of them or, if killed, none.
 
         Parameters
@@ -552,13 +557,16 @@ class StudyDB:
                     first[n] = v
                     names.append(n)
         conn = self._db
+        before = self.columns()
+        for n in names:                                   # checked before taking the write lock, and again in it
+            self._check_input_name(n, before)
+        values = [self._row_values(r, names)[0] for r in rows]
         with self._errors("write runs"):
             conn.execute("BEGIN IMMEDIATE")
             try:
-                existing = self.columns()
+                existing = self.columns()                 # another process may have added columns meanwhile
                 for n in names:
                     self._check_input_name(n, existing)
-                values = [self._row_values(r, names)[0] for r in rows]
                 for n in names:
                     if n not in existing:
                         v = first[n]
@@ -574,7 +582,7 @@ class StudyDB:
                 raise
         return len({r["key"] for r in rows})
 
-    def delete(self, keys) -> int:
+    def delete(self, keys: Iterable[str]) -> int:
         """Remove the runs of ``keys`` (one transaction); returns how many were there."""
         keys = list(keys)
         conn = self._db
@@ -609,7 +617,7 @@ class StudyDB:
             raise ConfigError(f"{self._label}: run {out['key']}: its inputs are not JSON: {_show(out['inputs'])}") from None
         return out
 
-    def get(self, keys) -> dict[str, dict]:
+    def get(self, keys: Iterable[str]) -> dict[str, dict]:
         """The stored runs of ``keys`` (missing keys are left out): key -> row dict (see :meth:`rows`)."""
         keys = list(keys)
         out = {}
@@ -624,7 +632,7 @@ class StudyDB:
                     out[d["key"]] = d
         return out
 
-    def _select(self, what: str, where, limit: int | None, source: str, order: bool = True, group: str = ""):
+    def _select(self, what: str, where: Where, limit: int | None, source: str, order: bool = True, group: str = ""):
         columns = self.columns()
         conds = parse_filter(where, columns, source)
         sql_parts, params = [], []
@@ -647,7 +655,7 @@ class StudyDB:
         with self._errors("read runs"):
             return self._db.execute(sql, params).fetchall()
 
-    def rows(self, where=None, *, limit: int | None = None, source: str = "where") -> list[dict]:
+    def rows(self, where: Where = None, *, limit: int | None = None, source: str = "where") -> list[dict]:
         """The stored runs that match ``where``, ordered by the inputs (in column order), then the key.
 
         Parameters
@@ -669,12 +677,12 @@ class StudyDB:
         cols = list(FIXED_COLUMNS)
         return [self._to_dict(cols, r) for r in self._select(", ".join(_q(c) for c in cols), where, limit, source)]
 
-    def count(self, where=None, *, source: str = "where") -> dict[str, int]:
+    def count(self, where: Where = None, *, source: str = "where") -> dict[str, int]:
         """The number of runs matching ``where`` per status, most frequent first (ties by name)."""
         rows = self._select("status, COUNT(*)", where, None, source, order=False, group="status")
         return dict(sorted(((str(s), int(n)) for s, n in rows), key=lambda t: (-t[1], t[0])))
 
-    def dataframe(self, where=None, *, limit: int | None = None, source: str = "where"):
+    def dataframe(self, where: Where = None, *, limit: int | None = None, source: str = "where"):
         """The runs as a pandas DataFrame, one row per run, inputs and metrics as columns.
 
         Columns: ``key, scenario``, the inputs (in the order they appeared), ``status, success, message``,
@@ -736,7 +744,7 @@ class StudyDB:
 
     # -- export --------------------------------------------------------------------------------------
 
-    def export(self, path, where=None, *, limit: int | None = None, source: str = "--export",
+    def export(self, path: str | os.PathLike, where: Where = None, *, limit: int | None = None, source: str = "--export",
                where_source: str = "where") -> Path:
         """Write the runs (:meth:`dataframe`) to ``path``: ``.csv``, or ``.parquet`` (needs pyarrow).
 

@@ -389,7 +389,7 @@ class Scenario:
             coords = sc.get("coordinates", "thesis")
             try:
                 if "robot" in self.data:      # inline [[robot.links]] (underwalk.robots.links)
-                    self._robot = robots.custom.inline(self.data["robot"], self.source)
+                    self._robot = robots.custom.inline(self.data["robot"], self.source, sc.get("coordinates"))
                 elif name == "four-link-ctu":
                     self._robot = four_link_ctu(coordinates=coords)
                 elif name == "four-link-ideal":

@@ -95,9 +95,25 @@ def resolve(spec: str, base: str | Path | None = None, coordinates: str | None =
                       " (.urdf, .xml)")
 
 
-def inline(table: dict, src: str):
-    """The robot of a scenario's ``[robot]`` table (``[[robot.links]]``; :mod:`underwalk.robots.links`)."""
+def inline(table: dict, src: str, coordinates: str | None = None):
+    """The robot of a scenario's ``[robot]`` table (``[[robot.links]]``; :mod:`underwalk.robots.links`).
+
+    ``coordinates = "thesis"`` (a 4-link serial chain only) gives the thesis's chapter-4
+    order like :func:`underwalk.robots.four_link_ctu`, so a named four-link walker written
+    out as its link table keeps its coordinates; otherwise tree coordinates.
+    """
     from .links import parse_links
     from .literature import tree_walker
 
-    return tree_walker(parse_links(table, src, "robot"))
+    lt = parse_links(table, src, "robot")
+    if coordinates in (None, "chain", "tree"):
+        return tree_walker(lt)
+    from .four_link import Walker, _coords
+
+    if lt.params.n != 4 or not lt.params.is_chain:
+        raise ConfigError(f"{src}: scenario.coordinates = {coordinates!r} applies to a 4-link serial chain; this"
+                          f" [robot] table has {lt.params.n} links{'' if lt.params.is_chain else ' in a tree'}"
+                          " (leave coordinates out: tree coordinates)")
+    model = Walker(lt.params, _coords(coordinates), name=lt.name)
+    model.source, model.description = lt.source, lt.description
+    return model

@@ -21,6 +21,8 @@ import time
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from underwalk.errors import ConfigError, ParameterError, UnderwalkError
 from underwalk.studies.db import FIXED_COLUMNS, METRICS, StudyDB
@@ -507,3 +509,44 @@ def test_runs_command_export_and_errors(small, tmp_path, capsys):
         code, out, err = _cli(argv, capsys)
         assert code == 2 and out == "" and len(err.strip().splitlines()) == 1 and words in err, (argv, err)
     assert not (tmp_path / "none.sqlite").exists()
+
+
+_HOSTILE = ["", "abc", "nan", "inf", "-inf", "1e400", "0x10", "1;2", " 1.5", "-", "1,2", "\x00", "１.５", "'", '"',
+            "999999999999999999999999999999", "a" * 300, "/", ".", "/proc/self/mem", "status=x' OR 1=1 --",
+            "dq1>=1.0", "status=foot_strike", "gain!=100", "dq1=null", "key=k000", "success=true"]
+
+
+@settings(max_examples=int(os.environ.get("UNDERWALK_FUZZ_EXAMPLES", "25")), deadline=None, database=None,
+          derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(where=st.lists(st.one_of(st.sampled_from(_HOSTILE), st.text(max_size=12)), max_size=3),
+       export=st.one_of(st.none(), st.sampled_from(_HOSTILE), st.text(max_size=8)).map(
+           lambda t: t if t is None else t + st_suffix(t)),
+       limit=st.one_of(st.none(), st.integers(-3, 10 ** 30)), study=st.sampled_from(["small", "missing", "text"]))
+def test_fuzz_runs_command(small, tmp_path, capsys, where, export, limit, study):
+    """Any --where, --export, --limit and study path: exit 0 or one error line (exit 2), never a traceback."""
+    path = {"small": small, "missing": tmp_path / "missing.sqlite", "text": tmp_path / "text.sqlite"}[study]
+    if study == "text":
+        path.write_text("not a database")
+    (tmp_path / "out").mkdir(exist_ok=True)
+    argv = [str(path)] + [a for w in where for a in ("--where", w)]
+    if export is not None:
+        argv += ["--export", str(tmp_path / "out" / export) if export[:1] not in "/." else export]
+    if limit is not None:
+        argv += ["--limit", str(limit)]
+    try:
+        code, out, err = _cli(argv, capsys)
+    except SystemExit as exc:                                          # argparse (our own parser): a usage error
+        code, err = exc.code, capsys.readouterr().err
+        assert code == 2
+        return
+    assert code in (0, 2), (argv, err)
+    assert "Traceback" not in err
+    if code == 2:
+        assert len(err.strip().splitlines()) == 1, err
+    with StudyDB(small) as db:
+        assert len(db) == 12                                           # nothing a filter says is executed
+
+
+def st_suffix(text: str) -> str:
+    """Most generated export names get a suffix the command accepts, so that the export itself runs."""
+    return (".csv", ".parquet", "", ".txt")[len(text) % 4]

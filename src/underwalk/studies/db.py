@@ -111,6 +111,13 @@ def _show(value) -> str:
     return text if len(text) <= 80 else text[:60] + f"... ({len(text)} characters)"
 
 
+def _path_text(path) -> str:
+    """A path for a message: long ones shortened, control characters escaped (one line)."""
+    text = str(path)
+    text = re.sub(r"[\x00-\x1f\x7f]", lambda m: repr(m.group())[1:-1], text)
+    return text if len(text) <= 160 else text[:100] + f"... ({len(text)} characters)"
+
+
 def _plain(value):
     """numpy scalars and arrays as Python values (for JSON and SQLite)."""
     if isinstance(value, np.generic):
@@ -304,9 +311,14 @@ class StudyDB:
     def __init__(self, path: str | os.PathLike, *, create: bool = True, source: str = "--db"):
         self.path = Path(path)
         self.source = source
-        self._label = f"{source} {path}" if source else str(path)
+        self._label = f"{source} {_path_text(path)}" if source else _path_text(path)
         self._conn: sqlite3.Connection | None = None
-        self._check_file(create)
+        try:
+            self._check_file(create)
+        except (OSError, ValueError) as exc:       # a name too long, a NUL byte, ...
+            if isinstance(exc, ConfigError):
+                raise
+            raise ConfigError(f"{self._label}: not a usable path ({getattr(exc, 'strerror', None) or exc})") from None
         try:
             self._conn = sqlite3.connect(str(self.path), timeout=BUSY_TIMEOUT_S, isolation_level=None)
         except sqlite3.Error as exc:
@@ -651,7 +663,7 @@ class StudyDB:
             if isinstance(limit, bool) or not isinstance(limit, Integral) or limit < 0:
                 raise ParameterError(f"limit = {_show(limit)}: must be a whole number >= 0")
             sql += " LIMIT ?"
-            params.append(int(limit))
+            params.append(min(int(limit), 2 ** 63 - 1))        # SQLite's largest integer (more runs cannot be)
         with self._errors("read runs"):
             return self._db.execute(sql, params).fetchall()
 
@@ -756,14 +768,21 @@ class StudyDB:
             Another suffix, a missing folder, Parquet without pyarrow (the message says how to install it).
         """
         p = Path(path)
-        label = f"{source} {path}" if source else str(path)
+        label = f"{source} {_path_text(path)}" if source else _path_text(path)
         suffix = p.suffix.lower()
         if suffix not in (".csv", ".parquet"):
             raise ConfigError(f"{label}: export to .csv or .parquet (not {p.suffix or 'a file without suffix'})")
-        if p.is_dir():
-            raise ConfigError(f"{label}: is a directory")
-        if not p.parent.is_dir():
-            raise ConfigError(f"{label}: the folder {p.parent} does not exist")
+        try:
+            if "\x00" in str(p):
+                raise ValueError("a NUL character")
+            if p.is_dir():
+                raise ConfigError(f"{label}: is a directory")
+            if not p.parent.is_dir():
+                raise ConfigError(f"{label}: the folder {p.parent} does not exist")
+        except (OSError, ValueError) as exc:
+            if isinstance(exc, ConfigError):
+                raise
+            raise ConfigError(f"{label}: not a usable path ({getattr(exc, 'strerror', None) or exc})") from None
         if suffix == ".parquet":
             try:
                 import pyarrow  # noqa: F401
@@ -771,7 +790,10 @@ class StudyDB:
                 raise ConfigError(f"{label}: Parquet needs pyarrow, which is not installed (pip install pyarrow,"
                                   " or underwalk[parquet]); .csv needs nothing") from None
         frame = self.dataframe(where, limit=limit, source=where_source)
-        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+        except OSError as exc:
+            raise ConfigError(f"{label}: cannot write in {p.parent} ({exc.strerror or exc})") from None
         os.close(fd)
         try:
             if suffix == ".csv":

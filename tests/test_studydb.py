@@ -185,6 +185,31 @@ def test_two_processes_write_one_study(tmp_path):
     assert min(wb) < max(wa) and min(wa) < max(wb), "the writers did not overlap in time"
 
 
+def test_threads_share_one_connection(tmp_path):
+    """Four threads putting through one StudyDB (a Dask client's callbacks run in another thread): every row,
+    no transaction inside another."""
+    import threading
+
+    errors = []
+    with StudyDB(tmp_path / "threads.sqlite") as db:
+        def work(t):
+            try:
+                for c in range(25):
+                    db.put([{"key": f"t{t}-{c}-{j}", "scenario": "s", "status": "foot_strike", "inputs": {"dq1": c}}
+                            for j in range(4)])
+                    db.keys()
+            except Exception as exc:                               # noqa: BLE001 (collected, asserted below)
+                errors.append(exc)
+
+        threads = [threading.Thread(target=work, args=(t,)) for t in range(4)]
+        for th in threads:
+            th.start()
+        for th in threads:
+            th.join(timeout=60)
+        assert not errors, errors[:3]
+        assert len(db) == 4 * 25 * 4
+
+
 # -- the schema and the API --------------------------------------------------------------------------------
 
 

@@ -39,6 +39,7 @@ any value as ``underwalk runs`` prints it (10 significant digits).
 from __future__ import annotations
 
 import contextlib
+import functools
 import io
 import json
 import math
@@ -46,6 +47,7 @@ import os
 import re
 import sqlite3
 import tempfile
+import threading
 import time
 from collections.abc import Iterable
 from numbers import Integral, Real
@@ -99,6 +101,16 @@ _OPS = ("=", "==", "!=", "<", "<=", ">", ">=")
 
 #: a filter: a condition text ``NAME OP VALUE``, a dict ``{column: value or values}``, or a list of them (AND)
 Where = str | dict | list | tuple | None
+
+
+def _locked(method):
+    """Run a method holding the database's lock: one connection, used by one thread at a time (a transaction
+    of one thread is never interleaved with another thread's statements)."""
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        with self._lock:
+            return method(self, *args, **kwargs)
+    return wrapper
 
 
 def _q(name: str) -> str:
@@ -313,6 +325,7 @@ class StudyDB:
         self.source = source
         self._label = f"{source} {_path_text(path)}" if source else _path_text(path)
         self._conn: sqlite3.Connection | None = None
+        self._lock = threading.RLock()
         try:
             self._check_file(create)
         except (OSError, ValueError) as exc:       # a name too long, a NUL byte, ...
@@ -320,7 +333,8 @@ class StudyDB:
                 raise
             raise ConfigError(f"{self._label}: not a usable path ({getattr(exc, 'strerror', None) or exc})") from None
         try:
-            self._conn = sqlite3.connect(str(self.path), timeout=BUSY_TIMEOUT_S, isolation_level=None)
+            self._conn = sqlite3.connect(str(self.path), timeout=BUSY_TIMEOUT_S, isolation_level=None,
+                                         check_same_thread=False)       # any thread, one at a time (_locked)
         except sqlite3.Error as exc:
             raise ConfigError(f"{self._label}: cannot open the database ({exc})") from None
         try:
@@ -412,8 +426,8 @@ class StudyDB:
     def _sqlite_message(self, exc: sqlite3.Error, doing: str) -> str:
         text = str(exc)
         if "locked" in text or "busy" in text:
-            return (f"{self._label}: the database stayed locked by another writer for {BUSY_TIMEOUT_S:g} s"
-                    f" ({doing}): is a process stuck holding it?")
+            return (f"{self._label}: the database is locked by another writer ({doing}; a writer waits up to"
+                    f" {BUSY_TIMEOUT_S:g} s for the others): is a process stuck holding it?")
         if "not a database" in text or "malformed" in text:
             return f"{self._label}: not an underwalk study database (SQLite: {text})"
         return f"{self._label}: cannot {doing} ({text})"
@@ -427,6 +441,7 @@ class StudyDB:
 
     # -- life cycle ----------------------------------------------------------------------------------
 
+    @_locked
     def close(self) -> None:
         """Close the connection (the last connection also folds the WAL file into the database)."""
         if self._conn is not None:
@@ -439,6 +454,7 @@ class StudyDB:
     def __exit__(self, *exc) -> None:
         self.close()
 
+    @_locked
     def __len__(self) -> int:
         with self._errors("count the runs"):
             return int(self._db.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
@@ -454,6 +470,7 @@ class StudyDB:
 
     # -- columns -------------------------------------------------------------------------------------
 
+    @_locked
     def columns(self) -> dict[str, str]:
         """Column name -> ``"TEXT"``, ``"REAL"`` or ``"INTEGER"``, in table order (fixed columns, then inputs)."""
         with self._errors("read the columns"):
@@ -535,6 +552,7 @@ class StudyDB:
                   None if traj is None else Path(traj).as_posix(), inputs_json, time.time()]
         return values + [_column_value(inputs.get(n)) for n in names], inputs
 
+    @_locked
     def put(self, rows: Iterable[dict]) -> int:
         """Write runs in one transaction (``INSERT OR REPLACE`` by key): all of them or, if killed, none.
 
@@ -594,6 +612,7 @@ class StudyDB:
                 raise
         return len({r["key"] for r in rows})
 
+    @_locked
     def delete(self, keys: Iterable[str]) -> int:
         """Remove the runs of ``keys`` (one transaction); returns how many were there."""
         keys = list(keys)
@@ -614,6 +633,7 @@ class StudyDB:
 
     # -- reading -------------------------------------------------------------------------------------
 
+    @_locked
     def keys(self) -> set[str]:
         """Every stored key."""
         with self._errors("read the keys"):
@@ -629,6 +649,7 @@ class StudyDB:
             raise ConfigError(f"{self._label}: run {out['key']}: its inputs are not JSON: {_show(out['inputs'])}") from None
         return out
 
+    @_locked
     def get(self, keys: Iterable[str]) -> dict[str, dict]:
         """The stored runs of ``keys`` (missing keys are left out): key -> row dict (see :meth:`rows`)."""
         keys = list(keys)
@@ -644,6 +665,7 @@ class StudyDB:
                     out[d["key"]] = d
         return out
 
+    @_locked
     def _select(self, what: str, where: Where, limit: int | None, source: str, order: bool = True, group: str = ""):
         columns = self.columns()
         conds = parse_filter(where, columns, source)
@@ -718,6 +740,7 @@ class StudyDB:
 
     # -- meta ----------------------------------------------------------------------------------------
 
+    @_locked
     def meta(self) -> dict:
         """The meta table as a dict (values decoded from JSON): schema, underwalk, created, ..."""
         with self._errors("read the meta table"):
@@ -730,6 +753,7 @@ class StudyDB:
                 out[name] = value
         return out
 
+    @_locked
     def set_meta(self, **values) -> None:
         """Store ``name = value`` pairs (JSON data) in the meta table, in one transaction.
 

@@ -246,6 +246,12 @@ def test_schema_meta_and_rows(small):
         # INSERT OR REPLACE: rewriting a key replaces the row
         assert db.put([dict(_row(4, dq1=0.2, gain=100), status="phase_end", message="again")]) == 1
         assert len(db) == 12 and db.get(["k004"])["k004"]["message"] == "again"
+        back = dict(db.get(["k004"])["k004"], trajectory="small-trajectories/k004.npz")    # a stored row, changed
+        assert db.put([back]) == 1
+        again = db.get(["k004"])["k004"]
+        assert again["trajectory"] == back["trajectory"] and again["written"] >= back["written"]
+        assert {k: v for k, v in again.items() if k not in ("trajectory", "written")} == {
+            k: v for k, v in back.items() if k not in ("trajectory", "written")}
         with pytest.raises(ParameterError, match="schema"):
             db.set_meta(schema=2)
         counts = db.count()

@@ -78,8 +78,9 @@ _FIXED = (("key", "TEXT PRIMARY KEY"), ("scenario", "TEXT NOT NULL"), ("status",
           ("trajectory", "TEXT"), ("inputs", "TEXT NOT NULL"), ("written", "REAL NOT NULL"))
 FIXED_COLUMNS = tuple(name for name, _ in _FIXED)
 _TEXT_FIXED = ("key", "scenario", "status", "message", "trajectory")
-#: row keys :meth:`StudyDB.put` accepts
-_ROW_KEYS = frozenset(("key", "scenario", "status", "message", "success", "inputs", "trajectory", *METRICS))
+#: row keys :meth:`StudyDB.put` accepts (``written`` too, so that a row of :meth:`StudyDB.get` can be put back;
+#: put sets it to the time of writing)
+_ROW_KEYS = frozenset(("key", "scenario", "status", "message", "success", "inputs", "trajectory", "written", *METRICS))
 #: names SQLite gives the row id (an input column of that name would hide it)
 _RESERVED = frozenset(("rowid", "oid", "_rowid_"))
 
@@ -561,8 +562,9 @@ class StudyDB:
         rows : list of dict
             Each ``{"key", "scenario", "status", "message", "success", "inputs": {name: value},
             <metrics>..., "trajectory"}``; ``message`` defaults to ``""``, ``success`` to the status being
-            one of :data:`SUCCESS_STATUSES`, metrics and ``trajectory`` to NULL. An input name seen for
-            the first time becomes a new column (REAL if its value is a number or bool, else TEXT).
+            one of :data:`SUCCESS_STATUSES`, metrics and ``trajectory`` to NULL; ``written`` is set to
+            the time of writing (a row from :meth:`get` can be changed and put back). An input name seen
+            for the first time becomes a new column (REAL if its value is a number or bool, else TEXT).
 
         Returns
         -------

@@ -266,3 +266,13 @@ def test_a_cold_cache_is_compiled_once_not_once_per_worker(tmp_path, monkeypatch
         first.setdefault(r["pid"], r)
     compiled = [pid for pid, r in first.items() if r["misses"] > 0]
     assert len(first) == 2 and len(compiled) == 1, [(r["hits"], r["misses"]) for r in first.values()]
+
+
+def test_a_worker_with_other_code_fails_instead_of_writing_under_our_keys(scheduler, monkeypatch):
+    # the caller pretends to run other code: its hash no longer matches the workers' (the same checkout)
+    monkeypatch.setattr(D, "_caller_code", lambda: "0" * 16)
+    with pytest.raises(D.ChunkError, match="this worker runs other underwalk code than the caller") as info:
+        D.run_chunks(square_or_fail, [(0,), (1,)], scheduler=scheduler)
+    assert "0000000000000000 in the caller" in str(info.value) and info.value.index == 0
+    monkeypatch.undo()
+    assert D.run_chunks(square_or_fail, [(0,), (1,)], scheduler=scheduler) == [0, 1]

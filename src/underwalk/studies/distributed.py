@@ -14,7 +14,11 @@ top-level function of an importable module, pickled by reference, so every
 worker runs the code of its own installed underwalk and compiles the simulator
 from its own code cache (``$UNDERWALK_CACHE_DIR`` on the worker; numba's disk
 cache makes that once per cache directory, not once per chunk or per worker
-when the cache is warm). Compiled code never moves over the network.
+when the cache is warm). Compiled code never moves over the network. Since
+the caller computes the study's content keys from its own source, each chunk
+first checks that its worker runs the same underwalk source
+(:func:`run_checked`): a worker with another version fails instead of storing
+its numbers under the caller's keys.
 
 Why processes, one thread each: the simulator's compiled functions are numba
 ``njit`` without ``nogil``, and the Python around them (building the scenario,
@@ -66,7 +70,7 @@ from urllib.parse import urlsplit
 
 from ..errors import ConfigError, UnderwalkError
 
-__all__ = ["run_chunks", "iter_chunks", "simulate_points", "check_scheduler", "check_workers",
+__all__ = ["run_chunks", "iter_chunks", "run_checked", "simulate_points", "check_scheduler", "check_workers",
            "ClusterError", "ChunkError", "SCHEMES", "INSTALL_HINT"]
 
 #: protocols of a dask.distributed scheduler address reachable from another process
@@ -272,9 +276,35 @@ def _failure(distributed, future, index: int, n: int, retries: int) -> str:
     return f"chunk {index} of {n} failed on a worker{again}: {type(exc).__name__}: {exc}{_where(tb)}"
 
 
+def _caller_code() -> str:
+    """The source hash of this process's underwalk (:func:`underwalk.studies.keys.source_hash`)."""
+    from .keys import source_hash
+
+    return source_hash()
+
+
+def run_checked(expected: str, fn: Callable, *args: Any) -> Any:
+    """``fn(*args)`` on a worker, after checking that the worker runs the caller's underwalk code.
+
+    The caller computes the study's content keys from its own source; a worker
+    with other code would compute other numbers stored under those keys.
+
+    Raises
+    ------
+    UnderwalkError
+        The worker's :func:`~underwalk.studies.keys.source_hash` differs from ``expected``.
+    """
+    mine = _caller_code()
+    if mine != expected:
+        raise UnderwalkError(f"this worker runs other underwalk code than the caller (source hash {mine} here,"
+                             f" {expected} in the caller): install the same underwalk on every worker; its results"
+                             " would be stored under keys of the caller's code")
+    return fn(*args)
+
+
 def iter_chunks(fn: Callable, chunks: Sequence[tuple], *, scheduler: str | None = None, workers: int | None = None,
                 retries: int = 1, connect_timeout: float = CONNECT_TIMEOUT, wait_timeout: float = WAIT_TIMEOUT,
-                warm_first: bool = True) -> Iterator[tuple[int, Any]]:
+                warm_first: bool = True, same_code: bool = True) -> Iterator[tuple[int, Any]]:
     """Run ``fn(*chunk)`` for every chunk on a Dask cluster; an iterator of ``(index, result)`` as each completes.
 
     The arguments are checked at the call; the cluster is reached at the first
@@ -307,6 +337,10 @@ def iter_chunks(fn: Callable, chunks: Sequence[tuple], *, scheduler: str | None 
         the cache directory: one machine, or a shared file system), instead of every worker compiling
         the same code at once. It costs the other workers one chunk's wait at the start, and a broken
         study fails on one chunk instead of on all.
+    same_code : bool
+        Run each chunk through :func:`run_checked`: a worker whose underwalk source differs from this
+        process's (another version, an edited checkout) fails its chunks instead of computing numbers
+        under this process's content keys.
 
     Yields
     ------
@@ -335,20 +369,21 @@ def iter_chunks(fn: Callable, chunks: Sequence[tuple], *, scheduler: str | None 
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0 or value == float("inf"):
             raise ConfigError(f"{name} = {value!r}: must be a positive number of seconds")
     distributed = _require_dask()
+    code = _caller_code() if same_code else None
     return _iterate(distributed, fn, chunks, address, workers, retries, float(connect_timeout), float(wait_timeout),
-                    bool(warm_first))
+                    bool(warm_first), code)
 
 
-def _iterate(distributed, fn, chunks, address, workers, retries, connect_timeout, wait_timeout, warm_first):
+def _iterate(distributed, fn, chunks, address, workers, retries, connect_timeout, wait_timeout, warm_first, code):
     """The generator behind :func:`iter_chunks` (the arguments checked before the first ``next``)."""
     if not chunks:
         return
     with _client(distributed, address, workers, connect_timeout) as client:
-        yield from _gather(distributed, client, fn, chunks, retries, wait_timeout, warm_first)
+        yield from _gather(distributed, client, fn, chunks, retries, wait_timeout, warm_first, code)
 
 
 def _gather(distributed, client, fn: Callable, chunks: list[tuple], retries: int, wait_timeout: float,
-            warm_first: bool) -> Iterator[tuple[int, Any]]:
+            warm_first: bool, code: str | None) -> Iterator[tuple[int, Any]]:
     n = len(chunks)
     # done-callbacks into a queue rather than distributed.as_completed: its timeout is a deadline for the
     # whole iteration, and the bound wanted here is on the wait for the *next* chunk (a study may run for hours)
@@ -357,7 +392,11 @@ def _gather(distributed, client, fn: Callable, chunks: list[tuple], retries: int
     futures: list = [None] * n
 
     def submit(i: int) -> None:
-        fut = client.submit(fn, *chunks[i], key=f"underwalk-chunk-{token}-{i}", pure=False, retries=retries)
+        key = f"underwalk-chunk-{token}-{i}"
+        if code is None:
+            fut = client.submit(fn, *chunks[i], key=key, pure=False, retries=retries)
+        else:
+            fut = client.submit(run_checked, code, fn, *chunks[i], key=key, pure=False, retries=retries)
         fut.add_done_callback(lambda _f: finished.put(i))
         futures[i] = fut
 
@@ -411,7 +450,7 @@ def _gather(distributed, client, fn: Callable, chunks: list[tuple], retries: int
 def run_chunks(fn: Callable, chunks: Sequence[tuple], *, scheduler: str | None = None, workers: int | None = None,
                on_result: Callable[[int, Any], None] | None = None, progress: Any = None, retries: int = 1,
                connect_timeout: float = CONNECT_TIMEOUT, wait_timeout: float = WAIT_TIMEOUT,
-               warm_first: bool = True) -> list:
+               warm_first: bool = True, same_code: bool = True) -> list:
     """Run ``fn(*chunk)`` for every chunk on a Dask cluster; hand each result over as it completes.
 
     ``on_result(index, result)`` is called in this process, in completion
@@ -437,7 +476,8 @@ def run_chunks(fn: Callable, chunks: Sequence[tuple], *, scheduler: str | None =
         raise TypeError(f"progress = {progress!r}: must have an update(n) method (a tqdm bar) or be None")
     results: list = [None] * len(chunks) if isinstance(chunks, Sequence) else []
     for i, result in iter_chunks(fn, chunks, scheduler=scheduler, workers=workers, retries=retries,
-                                 connect_timeout=connect_timeout, wait_timeout=wait_timeout, warm_first=warm_first):
+                                 connect_timeout=connect_timeout, wait_timeout=wait_timeout, warm_first=warm_first,
+                                 same_code=same_code):
         results[i] = result
         if on_result is not None:
             on_result(i, result)

@@ -210,7 +210,8 @@ def test_sweep_command_resumes_and_notices_edited_files(tmp_path, capsys):
     args = ["sweep", str(sc), "--dq1", "1:1.5:0.5", "--gain", "100,1000", "--out", str(out)]
     assert main(args) == 0
     rows = (out / "sweep.csv").read_text().splitlines()
-    assert len(rows) == 5 and rows[0].startswith("dq1,gain,t_max,status")
+    head = rows[0].split(",")
+    assert len(rows) == 5 and {"dq1", "gain", "status", "step_length"} <= set(head)
     capsys.readouterr()
     assert main(args) == 0
     assert "resumed 4 of 4" in capsys.readouterr().out
@@ -315,7 +316,7 @@ def test_cli_embedding_rejects_three_constraint_options(capsys):
     assert main(["simulate", "thesis-embedding", "--omega", "60"]) == 2
     assert "--omega does not apply to" in _err(capsys)
     assert main(["sweep", "thesis-embedding", "--gain", "100,200"]) == 2
-    assert "--gain does not apply to" in _err(capsys)
+    assert "--gain gain=100: [control] does not apply to method = 'embedding'" in _err(capsys)
 
 
 def test_negative_values_need_no_equals_sign(capsys):
@@ -324,12 +325,12 @@ def test_negative_values_need_no_equals_sign(capsys):
 
 
 @pytest.mark.parametrize("values, match", [
-    ("0:1:1e-300", r"--dq1 = '0:1:1e-300' with 1e\+300 values is above the bound sweep_runs = 10000"),
-    ("0:1e9:1", r"with 1e\+09 values is above the bound sweep_runs"),
-    ("0:1:0", "START:STOP:STEP with STEP > 0"),
-    ("1:0:0.1", "START <= STOP"),
-    ("0:inf:1", "START:STOP:STEP"),
-    ("1,nan", "give numbers separated by commas"),
+    ("0:1:1e-300", r"--dq1 dq1=0:1:1e-300: 1e\+300 values is above the bound sweep_runs = 1e\+06"),
+    ("0:1e9:1", r"1e\+09 values is above the bound sweep_runs"),
+    ("0:1:0", r"step = 0 must be > 0"),
+    ("1:0:0.1", r"hi = 0 is below lo = 1"),
+    ("0:inf:1", r"--dq1 dq1=0:inf:1: 'inf': values must be finite"),
+    ("1,nan", r"'nan': values must be finite"),
     ("__import__('os')", "give numbers separated by commas"),
 ])
 def test_sweep_values_bounded_before_anything_runs(tmp_path, capsys, values, match):
@@ -379,36 +380,35 @@ def test_out_checked_before_any_work(tmp_path, capsys, monkeypatch, make, match)
         assert match in _err(capsys)
 
 
-def test_sweep_reports_foreign_files_and_never_truncates_the_table(tmp_path, capsys, monkeypatch):
+def test_sweep_refuses_a_foreign_database_and_keeps_what_a_failed_sweep_finished(tmp_path, capsys, monkeypatch):
     out = tmp_path / "sw"
-    args = ["sweep", "thesis-lagrange4", "--dq1", "1,1.5", "--t-max", "0.05", "--out", str(out)]
-    assert main(args) == 0
-    table = (out / "sweep.csv").read_text()
-    runs = sorted((out / "runs").glob("*.json"))
-    runs[0].write_text("[1, 2, 3]")                                  # valid JSON, wrong shape
-    runs[1].write_text('{"summary": {"status": "flying"}}')
+    out.mkdir()
+    (out / "study.sqlite").write_text("not a database")
+    assert main(["sweep", "thesis-lagrange4", "--dq1", "1", "--t-max", "0.05", "--out", str(out)]) == 2
+    assert "study.sqlite" in _err(capsys)
+    assert (out / "study.sqlite").read_text() == "not a database"          # nothing overwritten
+    # a sweep that fails in its second chunk keeps the first chunk's runs (one transaction per chunk)
+    from underwalk.studies import sweep as S
+    from underwalk.studies.db import StudyDB
+
+    real, calls = S.run_chunk, []
+
+    def failing(*a):
+        calls.append(a)
+        if len(calls) == 2:
+            raise RuntimeError("stop here")
+        return real(*a)
+
+    monkeypatch.setattr(S, "run_chunk", failing)
+    out2 = tmp_path / "sw2"
+    args = ["sweep", "thesis-lagrange4", "--dq1", "0.5,1,1.5,2", "--t-max", "0.05", "--chunk", "2", "--out", str(out2)]
+    assert main(args) == 3
+    assert len(StudyDB(out2 / "study.sqlite", create=False)) == 2
+    monkeypatch.setattr(S, "run_chunk", real)
     capsys.readouterr()
     assert main(args) == 0
-    text = capsys.readouterr().out
-    assert "not a stored run of underwalk (holds a list, not a table); recomputing it" in text
-    assert "summary.message = None is not a text); recomputing it" in text
-    assert "resumed" not in text
-    assert (out / "sweep.csv").read_text() == table                  # same numbers again
-    # a sweep that fails half way leaves the table as it was
-    import importlib
-
-    R = importlib.import_module("underwalk.report.reproduce")
-
-    calls = []
-
-    def failing(self):
-        calls.append(self)
-        raise RuntimeError("stop here")
-
-    monkeypatch.setattr(R.RunSpec, "run", failing)
-    assert main(["sweep", "thesis-lagrange4", "--dq1", "0.5", "--t-max", "0.05", "--out", str(out), "--fresh"]) == 3
-    assert calls and (out / "sweep.csv").read_text() == table
-    assert not list(out.glob(".*.tmp")) and not list((out / "runs").glob(".*.tmp"))
+    assert "resumed 2 of 4" in capsys.readouterr().out
+    assert len(StudyDB(out2 / "study.sqlite", create=False)) == 4
 
 
 def test_resume_key_covers_robot_parts_and_constraints(tmp_path, monkeypatch):
@@ -449,7 +449,10 @@ def test_concurrent_sweeps_into_one_folder_keep_every_row(tmp_path):
     assert [p.returncode for p in procs] == [0, 0], results
     rows = (out / "sweep.csv").read_text().splitlines()
     assert len(rows) == 7                                             # header + 3 + 3: nobody's rows lost
-    assert sorted(r.split(",")[0] for r in rows[1:]) == ["0.5", "0.6", "1.0", "1.1", "1.5", "1.6"]
+    import csv
+
+    dq1 = sorted(float(r["dq1"]) for r in csv.DictReader(rows))
+    assert dq1 == [0.5, 0.6, 1.0, 1.1, 1.5, 1.6]
 
 
 def test_a_run_that_ends_at_its_first_sample_is_saved(tmp_path, capsys):

@@ -39,7 +39,8 @@ class Limit:
 
 
 LIMITS: dict[str, Limit] = {lim.name: lim for lim in (
-    Limit("sweep_runs", 10_000, "UNDERWALK_MAX_SWEEP_RUNS", "runs in one sweep, the product of its value lists"),
+    # a study of a few minutes at the batch's rate (thousands of steps per second); its points are held in memory
+    Limit("sweep_runs", 1_000_000, "UNDERWALK_MAX_SWEEP_RUNS", "runs in one sweep, the product of its value lists"),
     Limit("repeat", 10_000, "UNDERWALK_MAX_REPEAT", "timed repetitions of simulate --repeat"),
     Limit("knots", 64, "UNDERWALK_MAX_KNOTS",
           "points of a Lagrange or spline constraint, control points of a Bezier constraint"),

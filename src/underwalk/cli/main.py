@@ -21,6 +21,9 @@ __all__ = ["main", "entry", "build_parser", "COMMANDS"]
 
 #: Modules under ``underwalk.cli`` that register further commands (one per line, in help order).
 COMMANDS: list[str] = [
+    "sweep",
+    "runs",
+    "plot",
     "walk",
     "robustness",
     "gait",
@@ -251,54 +254,6 @@ def _values(text: str, what: str, check=None) -> list[float]:
     return vals
 
 
-def _sweep(args) -> int:
-    from .. import limits
-    from ..report.reproduce import RunSpec, run_sweep
-    from ..report.runs import write_sweep_table
-    from ..scenario import load_scenario
-    from ..sim.io import prepare_out_dir
-
-    sc = load_scenario(args.scenario)                    # fail early on a bad file
-    dq1s = _values(args.dq1, "--dq1", lambda v, w: _num(v, w, unit="rad/s")) if args.dq1 else [None]
-    gains = _values(args.gain, "--gain", _gain_arg) if args.gain else [None]
-    t_maxs = _values(args.t_max, "--t-max", lambda v, w: _num(v, w, lo=0.0, lo_open=True, unit="s")) \
-        if args.t_max else [None]
-    n = len(dq1s) * len(gains) * len(t_maxs)
-    limits.check("sweep_runs", n, f"the sweep of {len(dq1s)} x {len(gains)} x {len(t_maxs)} = {n} runs")
-    if sc.method == "embedding" and args.gain:
-        raise UnderwalkError(f"--gain does not apply to {sc.source} (scenario.method = 'embedding')")
-    if sc.method == "embedding" and args.no_strike:
-        raise UnderwalkError(f"--no-strike does not apply to {sc.source}: the embedding method always stops at"
-                             " the foot strike")
-    if args.t_max:
-        try:
-            sc._overrides(None, None, max(t_maxs), {})   # the step bound for the longest run, before any run
-        except UnderwalkError as exc:
-            raise _as_flags(exc) from None
-    vmax = float(sc.data.get("stop", {}).get("max_velocity", 200.0))
-    for d in dq1s:
-        if d is not None and abs(d) > vmax:
-            raise UnderwalkError(f"--dq1 = {d:g} rad/s is above stop.max_velocity = {vmax:g} rad/s of {sc.source}:"
-                                 " the run would end at once as diverged")
-    out = prepare_out_dir(args.out, "--out")
-    specs = [RunSpec(args.scenario, d, g, t, position_stop=not args.no_strike, why="sweep")
-             for d in dq1s for g in gains for t in t_maxs]
-    try:
-        summaries = run_sweep(specs, out / "runs", resume=not args.fresh)
-    except UnderwalkError as exc:
-        raise _as_flags(exc) from None
-    rows = [dict(sm, dq1=spec.dq1, gain=spec.gain, t_max=spec.t_max, scenario=spec.scenario,
-                 no_strike=not spec.position_stop, key=spec.key()) for spec, sm in summaries.items()]
-    table = write_sweep_table(out, rows)
-    width = max(len(sp.label()) for sp in summaries)
-    for spec, sm in summaries.items():
-        mis = sm["misalignment_max"]
-        print(f"{spec.label():{width}s}  {sm['status']:12s} t_end {sm['t_end']:.4f} s  step {sm['step_length']:.4f} m"
-              + ("" if mis is None else f"  misalignment {mis:.4f} rad"))
-    print(f"{len(specs)} runs; table: {table}")
-    return 0
-
-
 def _cache(args) -> int:
     from ..model.codegen import cache_dir, cache_report, clear_cache
 
@@ -393,16 +348,6 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--gain", type=float, default=100.0, help="gain K of the three-constraint run (default 100)")
     cmp_.add_argument("--json", action="store_true", help="print the table and statements as JSON")
     cmp_.set_defaults(func=_compare)
-
-    swp = sub.add_parser("sweep", help="run a scenario over dq1 / gain / t_max values (resumable)")
-    swp.add_argument("scenario", help="a shipped scenario name or a TOML file")
-    swp.add_argument("--dq1", help="values: 0.5,1,1.5 or START:STOP:STEP")
-    swp.add_argument("--gain", help="values of the thesis's gain K")
-    swp.add_argument("--t-max", dest="t_max", help="values of the time limit [s]")
-    swp.add_argument("--no-strike", action="store_true", help="remove the stop by position")
-    swp.add_argument("--out", default="sweep", help="output directory (default: sweep); reruns resume")
-    swp.add_argument("--fresh", action="store_true", help="recompute every run")
-    swp.set_defaults(func=_sweep)
 
     cache = sub.add_parser("cache", help="the generated-code cache ($UNDERWALK_CACHE_DIR)")
     cache.add_argument("action", choices=("info", "clear"))

@@ -128,7 +128,7 @@ def supports_batch(sc) -> bool:
     return sc.method == "three-constraints" and "realloop" not in sc.data
 
 
-def prepare_points(scenario, points=None) -> list[Prepared]:
+def prepare_points(scenario, points=None, flag: str = "point") -> list[Prepared]:
     """Apply each point to the scenario and prepare its run (every value checked before anything runs).
 
     Raises
@@ -149,11 +149,11 @@ def prepare_points(scenario, points=None) -> list[Prepared]:
     names: list[str] = []
     for p in points:
         names += [k for k in p if k not in names]
-    base = sampling.prepare(sc.data, names, sc.source, "point") if names else sc.data
+    base = sampling.prepare(sc.data, names, sc.source, flag) if names else sc.data
     groups: dict = {}
     out = []
     for p in points:
-        data = sampling.apply(base, p, sc.source, "point") if p else base
+        data = sampling.apply(base, p, sc.source, flag) if p else base
         group = content_hash({k: v for k, v in data.items() if k != "initial"})
         if group not in groups:
             sci = Scenario(data, sc.source)

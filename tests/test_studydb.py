@@ -522,6 +522,14 @@ def test_runs_command(small, capsys):
     assert set(doc["runs"][0]) >= {"key", "status", "inputs", *METRICS}
 
 
+def test_runs_command_empty(tmp_path, capsys):
+    StudyDB(tmp_path / "empty.sqlite").close()
+    code, out, _ = _cli([str(tmp_path / "empty.sqlite")], capsys)
+    assert code == 0 and out.splitlines()[1:] == ["0 runs: none"]
+    code, out, _ = _cli([str(tmp_path / "empty.sqlite"), "--json"], capsys)
+    assert code == 0 and json.loads(out)["runs"] == [] and json.loads(out)["counts"] == {}
+
+
 def test_runs_command_export_and_errors(small, tmp_path, capsys):
     target = tmp_path / "fs.csv"
     code, out, _ = _cli([str(small), "--where", "status=foot_strike", "--export", str(target)], capsys)

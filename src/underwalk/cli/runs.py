@@ -73,7 +73,7 @@ def _run(args) -> int:
     print(f"{args.study}: {total} runs" + (f", scenario {scen}" if scen else "")
           + (f", inputs {', '.join(inputs)}" if inputs else "")
           + f" (schema {meta.get('schema')}, underwalk {meta.get('underwalk')})")
-    if exported is None:
+    if exported is None and rows:
         for line in format_table(rows, inputs):
             print(line)
     matched = f"{matching} of {total} runs match {' '.join('--where ' + w for w in where)}" if where else f"{total} runs"

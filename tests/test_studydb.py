@@ -366,7 +366,14 @@ def test_not_a_study_database(tmp_path):
     conn.close()
     empty = tmp_path / "empty.sqlite"
     empty.write_bytes(b"")
-    cases = [(text, True, "not an underwalk study database (not an SQLite file)"),
+    corrupt = tmp_path / "corrupt.sqlite"                             # an SQLite header, then garbage
+    corrupt.write_bytes(b"SQLite format 3\x00" + b"\xff" * 5000)
+    StudyDB(tmp_path / "whole.sqlite").close()
+    truncated = tmp_path / "truncated.sqlite"                         # a study cut after 100 bytes
+    truncated.write_bytes((tmp_path / "whole.sqlite").read_bytes()[:100])
+    cases = [(corrupt, True, "not an underwalk study database (SQLite: file is not a database)"),
+             (truncated, True, "not an underwalk study database (SQLite: database disk image is malformed)"),
+             (text, True, "not an underwalk study database (not an SQLite file)"),
              (other, True, "not an underwalk study database (an SQLite database with the tables samples"),
              (empty, False, "not an underwalk study database (an empty file)"),
              (tmp_path / "missing.sqlite", False, "no such file"),

@@ -114,6 +114,13 @@ def _locked(method):
     return wrapper
 
 
+def _rollback(conn: sqlite3.Connection) -> None:
+    """Undo the open transaction, if any; a failing rollback must not hide the error that led to it."""
+    with contextlib.suppress(sqlite3.Error):
+        if conn.in_transaction:
+            conn.execute("ROLLBACK")
+
+
 def _q(name: str) -> str:
     """A quoted SQL identifier (names are validated to hold no quote; doubling is the belt to those braces)."""
     return '"' + name.replace('"', '""') + '"'
@@ -388,7 +395,7 @@ class StudyDB:
                     self._create_schema()
                 conn.execute("COMMIT")
             except BaseException:
-                conn.execute("ROLLBACK")
+                _rollback(conn)
                 raise
             schema = self._meta_value("schema")
             if schema != SCHEMA_VERSION:
@@ -609,8 +616,7 @@ class StudyDB:
                 conn.executemany(f"INSERT OR REPLACE INTO runs ({cols}) VALUES ({marks})", values)
                 conn.execute("COMMIT")
             except BaseException:
-                if conn.in_transaction:
-                    conn.execute("ROLLBACK")
+                _rollback(conn)
                 raise
         return len({r["key"] for r in rows})
 
@@ -628,8 +634,7 @@ class StudyDB:
                     n += conn.execute(f"DELETE FROM runs WHERE key IN ({', '.join('?' * len(chunk))})", chunk).rowcount
                 conn.execute("COMMIT")
             except BaseException:
-                if conn.in_transaction:
-                    conn.execute("ROLLBACK")
+                _rollback(conn)
                 raise
         return n
 
@@ -776,8 +781,7 @@ class StudyDB:
                 conn.executemany("INSERT OR REPLACE INTO meta (name, value) VALUES (?, ?)", items)
                 conn.execute("COMMIT")
             except BaseException:
-                if conn.in_transaction:
-                    conn.execute("ROLLBACK")
+                _rollback(conn)
                 raise
 
     # -- export --------------------------------------------------------------------------------------

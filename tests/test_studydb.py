@@ -109,7 +109,7 @@ def test_resume_after_kill_9_at_random_points(tmp_path):
             break
         # 100 kB messages make a put take ~10 ms against a 2 ms sleep, so most kills land inside a transaction
         proc = _start_writer(tmp_path, db, 0, N_ROWS, attempt, payload=100_000)
-        target = int(rng.integers(0, min(remaining - 3, 5) + 1))  # chunks to let commit, then a random delay
+        target = int(rng.integers(0, min(remaining - 3, 4) + 1))  # chunks to let commit, then a random delay
         _go(proc)
         committed = set()
         for _ in range(target):

@@ -60,7 +60,7 @@ def _run(args) -> int:
     from ..sim.io import prepare_out_dir
     from ..studies import sampling
     from ..studies.db import StudyDB
-    from ..studies.sweep import DEFAULT_CHUNK, run_study
+    from ..studies.sweep import DEFAULT_CHUNK, plan_study, run_study
 
     sc = load_scenario(args.scenario)                    # fail early on a bad file
     specs = _specs(args)
@@ -73,6 +73,10 @@ def _run(args) -> int:
     for line in sampling.notes(sc.data, [s.name for s in specs], sc.source):
         print(f"  note: {line}", file=sys.stderr)
     out = prepare_out_dir(args.out, "--out")
+    try:
+        plan = plan_study(sc, points)                     # every value checked before the database is opened
+    except UnderwalkError as exc:
+        raise _with_flags(exc, args) from None
     db_path = args.db if args.db else out / "study.sqlite"
     with StudyDB(db_path, source="--db" if args.db else "--out") as db:
         meta = db.meta()
@@ -84,7 +88,8 @@ def _run(args) -> int:
             db.set_meta(inputs=list(meta.get("inputs", [])) + [i for i in inputs if i.get("name") not in known])
         try:
             report = run_study(sc, points, db, fresh=args.fresh, chunk=args.chunk or DEFAULT_CHUNK,
-                               scheduler=args.scheduler, workers=args.workers, log=print if not args.json else _quiet)
+                               scheduler=args.scheduler, workers=args.workers, log=print if not args.json else _quiet,
+                               plan=plan)
         except UnderwalkError as exc:
             raise _with_flags(exc, args) from None
         if args.trajectories:

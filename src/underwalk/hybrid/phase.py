@@ -294,8 +294,13 @@ def run_phase_batch(phases, x0, t_max, *, t0: float = 0.0, strike_distance=0.05,
     FE = np.full((R, k), np.nan)
     SC = np.full((R, scuff_width), np.nan)
     method = M.M_DP5 if first.settings.integrator == "DP5" else M.M_DOP853
-    M.simulate_batch(method, x0, S, PP, SAME, first.act, CDS, C, G, first.gk, GP, TGT, first.settings.max_points, 64,
-                     _SCUFF, OI, OF, XE, PT, PV, FE, SC)
+    from numba import parallel_chunksize
+
+    # runs differ in cost by 5x and more (a gain of 1000 against 100): hand them to the threads one at a
+    # time (numba's default splits the range into one block per thread, and one thread gets the slow runs)
+    with parallel_chunksize(1):
+        M.simulate_batch(method, x0, S, PP, SAME, first.act, CDS, C, G, first.gk, GP, TGT, first.settings.max_points,
+                         64, _SCUFF, OI, OF, XE, PT, PV, FE, SC)
     codes = OI[:, M.BI_STATUS]
     return BatchRun(
         code=codes, status=[STATUS_CODES[int(c)] for c in codes], npts=OI[:, M.BI_NPTS], n_events=OI[:, M.BI_NEV],

@@ -150,20 +150,59 @@ def prepare_points(scenario, points=None, flag: str = "point") -> list[Prepared]
     for p in points:
         names += [k for k in p if k not in names]
     base = sampling.prepare(sc.data, names, sc.source, flag) if names else sc.data
+    initial = {n for n in names if sampling.parse_path(sampling.ALIASES.get(n, n), f"{flag} {n}")[0] == "initial"}
+    base_id = content_hash({k: v for k, v in base.items() if k != "initial"})
     groups: dict = {}
     out = []
     for p in points:
-        data = sampling.apply(base, p, sc.source, flag) if p else base
-        group = content_hash({k: v for k, v in data.items() if k != "initial"})
-        if group not in groups:
-            sci = Scenario(data, sc.source)
+        # the simulator depends on the values outside [initial] only: one per distinct set of them
+        rest = {k: v for k, v in p.items() if k not in initial}
+        gid = (base_id, tuple(sorted((k, repr(v)) for k, v in rest.items())))
+        if gid not in groups:
+            gdata = sampling.apply(base, rest, sc.source, flag) if rest else base
+            sci = Scenario(gdata, sc.source)
             sim, _q0, _dq0, target, _label = sci.step_setup()
-            groups[group] = (sci, sim, None if target is None else np.asarray(target, dtype=float))
-        sci, sim, target = groups[group]
+            group = content_hash(base_id, {k: v for k, v in gdata.items() if k != "initial"})
+            groups[gid] = (sci, sim, None if target is None else np.asarray(target, dtype=float), group)
+        sci, sim, target, group = groups[gid]
+        data = _with_initial(sci.data, {k: v for k, v in p.items() if k in initial}, sc.source, flag) \
+            if len(rest) < len(p) else sci.data
         sci_p = sci if data is sci.data else Scenario(data, sc.source, sci._robot)
         q0, dq0 = sci_p.initial_state(sim.constraints, sim.stop.max_velocity)
         label = " ".join(f"{k}={v:g}" if isinstance(v, (int, float)) else f"{k}={v}" for k, v in p.items())
         out.append(Prepared(p, data, group, sim, np.concatenate([q0, dq0]), target, label or sc.name))
+    return out
+
+
+def _with_initial(data: dict, values: dict, source: str, flag: str) -> dict:
+    """``data`` with entries of its [initial] vectors set (``initial.dq[i]``, ``dq1``), checked by the scenario's
+    own rule for that vector; anything else through :func:`underwalk.studies.sampling.apply`.
+
+    The start is what changes from run to run in most studies; this costs a few microseconds where a full
+    ``apply`` (deep copy and the whole scenario's check) costs a hundred.
+    """
+    from ..scenario import _SCHEMA
+    from . import sampling
+
+    ini = data.get("initial")
+    if not isinstance(ini, dict):
+        return sampling.apply(data, values, source, flag)
+    new_ini = dict(ini)
+    for name, v in values.items():
+        tokens = sampling.parse_path(sampling.ALIASES.get(name, name), f"{flag} {name}")
+        if not (len(tokens) == 3 and tokens[1] in ("q", "dq") and isinstance(tokens[2], int)
+                and isinstance(new_ini.get(tokens[1]), list) and tokens[2] < len(new_ini[tokens[1]])
+                and isinstance(v, (int, float)) and not isinstance(v, bool)):
+            return sampling.apply(data, values, source, flag)
+        vec = list(new_ini[tokens[1]])
+        vec[tokens[2]] = float(v)
+        try:
+            _SCHEMA["initial"][tokens[1]](f"initial.{tokens[1]}", vec)
+        except Exception:
+            return sampling.apply(data, values, source, flag)       # its message names the flag and value
+        new_ini[tokens[1]] = vec
+    out = dict(data)
+    out["initial"] = new_ini
     return out
 
 

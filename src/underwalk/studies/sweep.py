@@ -21,6 +21,7 @@ go through :meth:`Scenario.run` one at a time, with the same keys and database.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -29,7 +30,7 @@ import numpy as np
 
 from ..errors import ConfigError
 
-__all__ = ["run_study", "run_key", "StudyReport", "DEFAULT_CHUNK", "run_chunk"]
+__all__ = ["run_study", "plan_study", "run_key", "StudyReport", "DEFAULT_CHUNK", "run_chunk"]
 
 #: runs per chunk: one batch call and one database transaction
 DEFAULT_CHUNK = 512
@@ -56,6 +57,7 @@ class StudyReport:
         return self.runs / self.wall_time_s if self.wall_time_s > 0 else math.inf
 
 
+@functools.lru_cache(maxsize=1)
 def _version() -> str:
     from importlib.metadata import PackageNotFoundError, version
 
@@ -120,6 +122,11 @@ def run_chunk(source: str, data: dict, points: list, keys: list, scenario: str) 
     return rows
 
 
+def plan_study(sc, points) -> tuple[list, list | None]:
+    """The content keys of the points (and their prepared runs where the batch runs them); every value checked."""
+    return _keys(sc, points)
+
+
 def _keys(sc, points) -> tuple[list, list]:
     """(keys, prepared or None) of the points; every value checked."""
     from ..scenario import Scenario
@@ -159,7 +166,7 @@ def _split(sc, point: dict):
 
 
 def run_study(sc, points, db, *, fresh: bool = False, chunk: int = DEFAULT_CHUNK, scheduler: str | None = None,
-              workers: int | None = None, progress: bool = True, log=print) -> StudyReport:
+              workers: int | None = None, progress: bool = True, log=print, plan=None) -> StudyReport:
     """Run the points of scenario ``sc`` into study database ``db`` (a :class:`~underwalk.studies.db.StudyDB`).
 
     Parameters
@@ -176,6 +183,8 @@ def run_study(sc, points, db, *, fresh: bool = False, chunk: int = DEFAULT_CHUNK
         Run the chunks on a Dask cluster (:func:`underwalk.studies.distributed.run_chunks`).
     progress : bool
         A progress bar on a terminal (:mod:`underwalk.studies.progress`).
+    plan : tuple, optional
+        :func:`plan_study` of the same points, if already made (the command plans before it opens the database).
 
     Returns
     -------
@@ -187,7 +196,7 @@ def run_study(sc, points, db, *, fresh: bool = False, chunk: int = DEFAULT_CHUNK
     t0 = time.perf_counter()
     if not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1:
         raise ConfigError(f"--chunk = {chunk!r}: must be a whole number >= 1")
-    keys, _prepared = _keys(sc, points)
+    keys, prepared = plan if plan is not None else _keys(sc, points)
     have = {} if fresh else db.get(set(keys))
     todo = [i for i, k in enumerate(keys) if k not in have]
     # a key twice in one study (the same values given twice) runs once
@@ -208,6 +217,11 @@ def run_study(sc, points, db, *, fresh: bool = False, chunk: int = DEFAULT_CHUNK
             from .distributed import run_chunks
 
             run_chunks(run_chunk, args, scheduler=scheduler, workers=workers, on_result=write)
+        elif prepared is not None:
+            from .batch import run_prepared
+
+            for i, c in enumerate(chunks):
+                write(i, _rows_of(run_prepared([prepared[j] for j in c], name), [keys[j] for j in c], name))
         else:
             for i, a in enumerate(args):
                 write(i, run_chunk(*a))

@@ -388,10 +388,10 @@ def test_sweep_refuses_a_foreign_database_and_keeps_what_a_failed_sweep_finished
     assert "study.sqlite" in _err(capsys)
     assert (out / "study.sqlite").read_text() == "not a database"          # nothing overwritten
     # a sweep that fails in its second chunk keeps the first chunk's runs (one transaction per chunk)
-    from underwalk.studies import sweep as S
+    from underwalk.studies import batch as S
     from underwalk.studies.db import StudyDB
 
-    real, calls = S.run_chunk, []
+    real, calls = S.run_prepared, []
 
     def failing(*a):
         calls.append(a)
@@ -399,12 +399,12 @@ def test_sweep_refuses_a_foreign_database_and_keeps_what_a_failed_sweep_finished
             raise RuntimeError("stop here")
         return real(*a)
 
-    monkeypatch.setattr(S, "run_chunk", failing)
+    monkeypatch.setattr(S, "run_prepared", failing)
     out2 = tmp_path / "sw2"
     args = ["sweep", "thesis-lagrange4", "--dq1", "0.5,1,1.5,2", "--t-max", "0.05", "--chunk", "2", "--out", str(out2)]
     assert main(args) == 3
     assert len(StudyDB(out2 / "study.sqlite", create=False)) == 2
-    monkeypatch.setattr(S, "run_chunk", real)
+    monkeypatch.setattr(S, "run_prepared", real)
     capsys.readouterr()
     assert main(args) == 0
     assert "resumed 2 of 4" in capsys.readouterr().out

@@ -276,3 +276,40 @@ def test_a_worker_with_other_code_fails_instead_of_writing_under_our_keys(schedu
     assert "0000000000000000 in the caller" in str(info.value) and info.value.index == 0
     monkeypatch.undo()
     assert D.run_chunks(square_or_fail, [(0,), (1,)], scheduler=scheduler) == [0, 1]
+
+
+def test_ctrl_c_closes_the_local_cluster(tmp_path):
+    """SIGINT while chunks run: the caller stops within seconds and no worker process is left."""
+    import signal
+
+    script = tmp_path / "study.py"
+    script.write_text(
+        "import sys\n"
+        f"sys.path.insert(0, {str(Path(__file__).parent)!r})\n"
+        "from test_distributed import square_or_fail\n"
+        "from underwalk.studies import distributed as D\n"
+        "if __name__ == '__main__':\n"
+        "    D.run_chunks(square_or_fail, [(0,)] + [(1, 60.0)] * 4, workers=2,\n"
+        "                 on_result=lambda i, r: print('got', i, flush=True))\n")
+    # a child of a background job may start with SIGINT ignored: give it the default, as a terminal would
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        import select
+
+        assert select.select([proc.stdout], [], [], 60)[0], "no chunk finished within 60 s"   # bounded wait
+        assert proc.stdout.readline().strip() == "got 0"         # the cluster runs, the 60 s chunks are out
+        kids = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
+        assert len(kids) >= 2                                     # the two worker processes
+        proc.send_signal(signal.SIGINT)
+        start = time.monotonic()
+        assert proc.wait(timeout=40) != 0
+        assert time.monotonic() - start < 40                      # not the 60 s of the chunks
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+    deadline = time.monotonic() + 10            # the cluster's close ends its processes; the OS reaps them
+    while any(Path(f"/proc/{k}").exists() for k in kids) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not [k for k in kids if Path(f"/proc/{k}").exists()], "worker processes left after Ctrl-C"

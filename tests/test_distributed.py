@@ -90,7 +90,8 @@ def local_runs():
 def scheduler():
     """A running two-worker LocalCluster's address, for the ``scheduler=`` path."""
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None, silence_logs=50) as cluster:
+                                  dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                                  silence_logs=50) as cluster:
         yield cluster.scheduler_address
 
 
@@ -171,6 +172,22 @@ def test_a_lost_worker_is_replaced_and_its_chunk_rerun(scheduler, tmp_path):
                        wait_timeout=60)
     assert marker.exists()                       # a worker did die running chunk 0
     assert out == [0, 1, 2, 3] and arrived == {0: 1, 1: 1, 2: 1, 3: 1}
+
+
+def die_always(i: int) -> int:
+    """Kill the worker process running it, every time."""
+    os._exit(1)
+
+
+def test_a_chunk_that_kills_every_worker_is_reported(tmp_path):
+    import dask
+
+    # the scheduler gives up on a task after allowed-failures + 1 worker deaths; 0 keeps the test to one death
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        with pytest.raises(D.ChunkError, match=r"chunk 0 of 2: the worker running it died 1 time \(the scheduler's"
+                                               r" distributed.scheduler.allowed-failures \+ 1\)") as info:
+            D.run_chunks(die_always, [(0,), (1,)], workers=1, wait_timeout=60)
+    assert info.value.index == 0 and info.value.handed == 0 and "last worker: tcp://127.0.0.1:" in str(info.value)
 
 
 def test_no_chunk_finishing_within_the_wait_timeout_is_one_error(scheduler):

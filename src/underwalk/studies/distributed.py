@@ -227,8 +227,11 @@ def _client(distributed, scheduler: str | None, workers: int | None, connect_tim
     with contextlib.ExitStack() as stack:
         if workers is not None:
             try:
+                # no dashboard; the scheduler's HTTP server (health, metrics) on a free port, not 8787, which
+                # another cluster may hold
                 cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                                    host="127.0.0.1", dashboard_address=None,
+                                                   scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                                                    silence_logs=logging.ERROR, env=_worker_env(workers))
             except (OSError, RuntimeError, TimeoutError) as exc:
                 raise ClusterError(f"--workers {workers}: the local Dask cluster did not start: {exc} (a script that"
@@ -269,9 +272,10 @@ def _failure(distributed, future, index: int, n: int, retries: int) -> str:
     except Exception as fetch:  # noqa: BLE001 - the failure itself could not be fetched: say that
         return f"chunk {index} of {n} failed on a worker; its error could not be fetched: {fetch}"
     if isinstance(exc, distributed.KilledWorker):
-        return (f"chunk {index} of {n}: every worker that ran it died ({exc.allowed_failures + 1} times, the scheduler's"
-                " distributed.scheduler.allowed-failures + 1): a crash in compiled code or out of memory? See the"
-                f" worker logs (last worker: {getattr(exc.last_worker, 'address', exc.last_worker)})")
+        deaths = exc.allowed_failures + 1
+        return (f"chunk {index} of {n}: the worker running it died {deaths} time{'s' if deaths != 1 else ''} (the"
+                " scheduler's distributed.scheduler.allowed-failures + 1): a crash in compiled code, or out of memory?"
+                f" See the worker logs (last worker: {getattr(exc.last_worker, 'address', exc.last_worker)})")
     again = f" (after {retries} {'retry' if retries == 1 else 'retries'})" if retries else ""
     return f"chunk {index} of {n} failed on a worker{again}: {type(exc).__name__}: {exc}{_where(tb)}"
 
@@ -440,8 +444,11 @@ def _gather(distributed, client, fn: Callable, chunks: list[tuple], retries: int
                 handed[j] = True
                 count += 1
                 yield j, result
-        raise ChunkError(f"{message}; the {count} chunks finished before were handed over, the other {n - count - 1}"
-                         " were cancelled or never sent", failed, count)
+        rest = n - count - 1
+        before = (f"the {count} chunk{'s' if count != 1 else ''} finished before it were handed over" if count
+                  else "no chunk had finished before it")
+        after = f", the other {rest} cancelled or never sent" if rest else ""
+        raise ChunkError(f"{message}; {before}{after}", failed, count)
     finally:
         with contextlib.suppress(Exception):   # an early close or an error: nothing left running for us
             client.cancel(unfinished())
@@ -474,7 +481,8 @@ def run_chunks(fn: Callable, chunks: Sequence[tuple], *, scheduler: str | None =
     """
     if progress is not None and not callable(getattr(progress, "update", None)):
         raise TypeError(f"progress = {progress!r}: must have an update(n) method (a tqdm bar) or be None")
-    results: list = [None] * len(chunks) if isinstance(chunks, Sequence) else []
+    chunks = _check_chunks(chunks)
+    results: list = [None] * len(chunks)
     for i, result in iter_chunks(fn, chunks, scheduler=scheduler, workers=workers, retries=retries,
                                  connect_timeout=connect_timeout, wait_timeout=wait_timeout, warm_first=warm_first,
                                  same_code=same_code):

@@ -380,8 +380,10 @@ def simulate(method, x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd
              max_points, max_events):
     """Integrate one continuous phase from (t0, x0) until a stopping guard, t_max or a failure.
 
-    Returns (n_points, T, X, status, n_events, EC, ET, EX, EG, stats): EC event codes, EG the
-    guard that produced each event, stats = nfev, accepted, rejected.
+    Returns (n_points, T, X, status, n_events, EC, ET, EX, EG, stats, U): EC event codes, EG the
+    guard that produced each event, stats = nfev, accepted, rejected, U (n_points, m) the torques at
+    the stored points (those of the last stage of each step, which evaluates the step's end: the same
+    numbers as a new evaluation there).
     """
     n = N
     m = 2 * n
@@ -391,6 +393,7 @@ def simulate(method, x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd
     cap = min(max_points, 256)
     T = np.empty(cap)
     X = np.empty((cap, m))
+    U = np.empty((cap, nu))
     EC = np.zeros(max_events, dtype=np.int64)
     EG = np.zeros(max_events, dtype=np.int64)
     ET = np.zeros(max_events)
@@ -403,6 +406,7 @@ def simulate(method, x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd
     f = np.empty(n)
     acc = np.empty(n)
     tau = np.empty(nu)
+    tau_n = np.empty(nu)           # the torques at the end of the accepted step
     K = np.empty((16, m))          # stages (DP5: 7, DOP853: 13 and 3 for the dense output)
     F = np.empty((7, m))           # DOP853 dense-output coefficients
     xs = np.empty(m)
@@ -424,14 +428,16 @@ def simulate(method, x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd
     status = ST_RUNNING
     r = rhs_call(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[0])
     stats[0] += 1
+    for a in range(nu):
+        U[0, a] = tau[a]
     if not math.isfinite(r):
-        return npts, T, X, ST_NON_FINITE, nev, EC, ET, EX, EG, stats
+        return npts, T, X, ST_NON_FINITE, nev, EC, ET, EX, EG, stats, U
     if abs(r) < sing_tol:
-        return npts, T, X, ST_SINGULAR, nev, EC, ET, EX, EG, stats
+        return npts, T, X, ST_SINGULAR, nev, EC, ET, EX, EG, stats, U
     for i in range(m):
         if not (math.isfinite(x[i]) and math.isfinite(K[0, i])):
             # e.g. dq = 1e308: the squared velocities overflow at once
-            return npts, T, X, ST_NON_FINITE, nev, EC, ET, EX, EG, stats
+            return npts, T, X, ST_NON_FINITE, nev, EC, ET, EX, EG, stats, U
     for gi in range(ng):
         g_old[gi] = guard_value(gi, x, pp, c, ground, gk, gp)
     # a start already past a guard that checks the start (e.g. the swing foot below the ground
@@ -454,7 +460,7 @@ def simulate(method, x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd
                 EX[nev, i] = x[i]
             nev += 1
         if gk[gi, GK_ACTION] == A_STOP:
-            return npts, T, X, gk[gi, GK_STATUS], nev, EC, ET, EX, EG, stats
+            return npts, T, X, gk[gi, GK_STATUS], nev, EC, ET, EX, EG, stats, U
 
     # initial step (Hairer's heuristic, as in scipy)
     if h_init > 0:
@@ -480,12 +486,16 @@ def simulate(method, x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd
             cap = min(max_points, 2 * cap)
             T2 = np.empty(cap)
             X2 = np.empty((cap, m))
+            U2 = np.empty((cap, nu))
             for j in range(npts):
                 T2[j] = T[j]
                 for i in range(m):
                     X2[j, i] = X[j, i]
+                for a in range(nu):
+                    U2[j, a] = U[j, a]
             T = T2
             X = X2
+            U = U2
         if t_max - t < h_min_abs:
             # what is left of the time limit is below the smallest step: the time limit is reached
             status = ST_TIME_LIMIT
@@ -529,6 +539,8 @@ def simulate(method, x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd
         if status != ST_RUNNING:
             break
         stats[1] += 1
+        for a in range(nu):
+            tau_n[a] = tau[a]          # the last stage evaluated the step's end (DOP853's dense output may follow)
 
         # events on this step: the earliest stopping root wins; recording guards log their roots
         for gi in range(ng):
@@ -573,6 +585,9 @@ def simulate(method, x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd
                 x[i] = xs[i]
                 X[npts, i] = x[i]
             T[npts] = t
+            rhs_call(t, X[npts], pp, same, act, cd, ws, D, h, L, f, acc, tau, xs)
+            for a in range(nu):
+                U[npts, a] = tau[a]
             npts += 1
             if nev < max_events:
                 EC[nev] = gk[g_stop, GK_EVENT]
@@ -589,6 +604,8 @@ def simulate(method, x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd
             x[i] = xn[i]
             X[npts, i] = x[i]
         T[npts] = t
+        for a in range(nu):
+            U[npts, a] = tau_n[a]
         npts += 1
         last = 6 if method == M_DP5 else 12     # first same as last
         for i in range(m):
@@ -606,7 +623,7 @@ def simulate(method, x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd
             status = ST_TIME_LIMIT
             break
         hs = h_next
-    return npts, T, X, status, nev, EC, ET, EX, EG, stats
+    return npts, T, X, status, nev, EC, ET, EX, EG, stats, U
 
 
 @njit(cache=True, error_model="numpy")
@@ -690,7 +707,7 @@ def _batch_one(r, method, X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_poin
     s = S[r]
     pp = PP[r]
     cd = CDS[r]
-    npts, T, X, status, nev, EC, ET, EX, EG, st = simulate(
+    npts, T, X, status, nev, EC, ET, EX, EG, st, US = simulate(
         method, X0[r], s[BS_T0], s[BS_T_MAX], s[BS_RTOL], s[BS_ATOL], s[BS_H_INIT], s[BS_H_MAX], pp, SAME[r], act,
         cd, C[r], G[r], gk, GP[r], s[BS_VMAX:BS_MIN_STEP + 1], max_points, max_events)
     OI[r, BI_STATUS] = status
@@ -728,23 +745,23 @@ def _batch_one(r, method, X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_poin
         PV[r, i] = 0.0
     for j in range(npts):
         x = X[j]
-        rhs_call(T[j], x, pp, SAME[r], act, cd, ws, D, h, L, f, acc, tau, xd)
         if j == npts - 1:
+            rhs_call(T[j], x, pp, SAME[r], act, cd, ws, D, h, L, f, acc, tau, xd)
             outputs(T[j], x, cd, ws, y, dy)
             for a in range(k):
                 FE[r, a] = y[a]
         for a in range(nu):
-            U[a, j] = tau[a]
-            v = abs(tau[a])
+            U[a, j] = US[j, a]
+            v = abs(US[j, a])
             if v > PT[r, a] or v != v:
                 PT[r, a] = v
         for i in range(n):
             v = abs(x[n + i])
             if v > PV[r, i] or v != v:
                 PV[r, i] = v
-        fp = foot_position(np.ascontiguousarray(x[:n]), pp)
-        FX[j] = fp[0]
-        FY[j] = fp[1]
+        fx, fy, _vx, _vy = foot_state(x[:n], x[n:], pp)     # (the position as foot_position computes it)
+        FX[j] = fx
+        FY[j] = fy
     last = npts - 1
     for i in range(m):
         XE[r, i] = X[last, i]

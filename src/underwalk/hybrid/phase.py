@@ -156,7 +156,7 @@ class PhaseSimulator:
         x0 = np.concatenate([_vec(q0, n, "q0"), _vec(dq0, n, "dq0")])
         if not (math.isfinite(t_max) and t_max > t0):
             raise ParameterError(f"t_max = {t_max!r} s: must be finite and > t0 = {t0!r}")
-        npts, T, X, code, nev, EC, ET, EX, EG, st = self.integrate(x0, t0, t_max)
+        npts, T, X, code, nev, EC, ET, EX, EG, st, _U = self.integrate(x0, t0, t_max)
         T = T[:npts].copy()
         Xs = np.ascontiguousarray(X[:npts])
         U, E, dE, den, A = self.mod.along(T, Xs, npts, self.plant.p, self.same, self.act, self.cd)
@@ -294,11 +294,16 @@ def run_phase_batch(phases, x0, t_max, *, t0: float = 0.0, strike_distance=0.05,
     FE = np.full((R, k), np.nan)
     SC = np.full((R, scuff_width), np.nan)
     method = M.M_DP5 if first.settings.integrator == "DP5" else M.M_DOP853
+    import warnings
+
     from numba import parallel_chunksize
+    from numba.core.errors import NumbaTypeSafetyWarning
 
     # runs differ in cost by 5x and more (a gain of 1000 against 100): hand them to the threads one at a
-    # time (numba's default splits the range into one block per thread, and one thread gets the slow runs)
-    with parallel_chunksize(1):
+    # time (numba's default splits the range into one block per thread, and one thread gets the slow runs).
+    # (The first call compiles; prange's index is unsigned and its cast to a run index is safe: R < 2^63.)
+    with parallel_chunksize(1), warnings.catch_warnings():
+        warnings.simplefilter("ignore", NumbaTypeSafetyWarning)
         M.simulate_batch(method, x0, S, PP, SAME, first.act, CDS, C, G, first.gk, GP, TGT, first.settings.max_points,
                          64, _SCUFF, OI, OF, XE, PT, PV, FE, SC)
     codes = OI[:, M.BI_STATUS]

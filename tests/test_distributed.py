@@ -143,6 +143,28 @@ def test_a_running_scheduler_gives_the_same_results(scheduler, local_runs):
     assert out == local_runs
     got = dict(D.iter_chunks(D.simulate_points, CHUNKS[:3], scheduler=scheduler))
     assert got == dict(enumerate(local_runs[:3]))
+    kept = {}
+    assert D.run_chunks(D.simulate_points, CHUNKS[:2], scheduler=scheduler, keep=False, on_result=kept.__setitem__) == []
+    assert kept == dict(enumerate(local_runs[:2]))
+
+
+def _our_tasks(address: str) -> list:
+    """Keys of underwalk chunks the scheduler still holds."""
+    with distributed.Client(address, timeout=10, set_as_default=False) as client:
+        return client.run_on_scheduler(lambda dask_scheduler: [str(k) for k in dask_scheduler.tasks
+                                                               if "underwalk-chunk" in str(k)])
+
+
+def test_stopping_early_leaves_nothing_on_the_scheduler(scheduler):
+    it = D.iter_chunks(square_or_fail, [(0,)] + [(1, 1.5)] * 3, scheduler=scheduler)
+    for index, result in it:
+        assert (index, result) == (0, 0)
+        break
+    it.close()                               # what a for loop's break leaves to the garbage collector, at once
+    deadline = time.monotonic() + 10         # the scheduler forgets released tasks within its next cycles
+    while _our_tasks(scheduler) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert _our_tasks(scheduler) == []       # the pending chunks cancelled, the fetched ones released
 
 
 # --- failures ----------------------------------------------------------------------------------------------
@@ -287,7 +309,7 @@ def test_a_cold_cache_is_compiled_once_not_once_per_worker(tmp_path, monkeypatch
 
 def test_a_worker_with_other_code_fails_instead_of_writing_under_our_keys(scheduler, monkeypatch):
     # the caller pretends to run other code: its hash no longer matches the workers' (the same checkout)
-    monkeypatch.setattr(D, "_caller_code", lambda: "0" * 16)
+    monkeypatch.setattr(D, "_code_hash", lambda: "0" * 16)
     with pytest.raises(D.ChunkError, match="this worker runs other underwalk code than the caller") as info:
         D.run_chunks(square_or_fail, [(0,), (1,)], scheduler=scheduler)
     assert "0000000000000000 in the caller" in str(info.value) and info.value.index == 0

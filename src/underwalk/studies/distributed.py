@@ -280,7 +280,7 @@ def _failure(distributed, future, index: int, n: int, retries: int) -> str:
     return f"chunk {index} of {n} failed on a worker{again}: {type(exc).__name__}: {exc}{_where(tb)}"
 
 
-def _caller_code() -> str:
+def _code_hash() -> str:
     """The source hash of this process's underwalk (:func:`underwalk.studies.keys.source_hash`)."""
     from .keys import source_hash
 
@@ -298,7 +298,7 @@ def run_checked(expected: str, fn: Callable, *args: Any) -> Any:
     UnderwalkError
         The worker's :func:`~underwalk.studies.keys.source_hash` differs from ``expected``.
     """
-    mine = _caller_code()
+    mine = _code_hash()
     if mine != expected:
         raise UnderwalkError(f"this worker runs other underwalk code than the caller (source hash {mine} here,"
                              f" {expected} in the caller): install the same underwalk on every worker; its results"
@@ -373,7 +373,7 @@ def iter_chunks(fn: Callable, chunks: Sequence[tuple], *, scheduler: str | None 
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0 or value == float("inf"):
             raise ConfigError(f"{name} = {value!r}: must be a positive number of seconds")
     distributed = _require_dask()
-    code = _caller_code() if same_code else None
+    code = _code_hash() if same_code else None
     return _iterate(distributed, fn, chunks, address, workers, retries, float(connect_timeout), float(wait_timeout),
                     bool(warm_first), code)
 
@@ -457,19 +457,21 @@ def _gather(distributed, client, fn: Callable, chunks: list[tuple], retries: int
 def run_chunks(fn: Callable, chunks: Sequence[tuple], *, scheduler: str | None = None, workers: int | None = None,
                on_result: Callable[[int, Any], None] | None = None, progress: Any = None, retries: int = 1,
                connect_timeout: float = CONNECT_TIMEOUT, wait_timeout: float = WAIT_TIMEOUT,
-               warm_first: bool = True, same_code: bool = True) -> list:
+               warm_first: bool = True, same_code: bool = True, keep: bool = True) -> list:
     """Run ``fn(*chunk)`` for every chunk on a Dask cluster; hand each result over as it completes.
 
     ``on_result(index, result)`` is called in this process, in completion
     order, once per chunk: the caller is the single writer of the study's
     database. ``progress`` is advanced by one per chunk (``progress.update(1)``,
-    a tqdm bar). The other parameters, the errors and the failure rules are
-    those of :func:`iter_chunks`.
+    a tqdm bar). ``keep=False`` returns an empty list: the results then live
+    only where ``on_result`` puts them (a long study's rows held once). The
+    other parameters, the errors and the failure rules are those of
+    :func:`iter_chunks`.
 
     Returns
     -------
     list
-        The results in the order of ``chunks`` (when every chunk finished).
+        The results in the order of ``chunks`` (when every chunk finished), or ``[]`` for ``keep=False``.
 
     Examples
     --------
@@ -482,11 +484,12 @@ def run_chunks(fn: Callable, chunks: Sequence[tuple], *, scheduler: str | None =
     if progress is not None and not callable(getattr(progress, "update", None)):
         raise TypeError(f"progress = {progress!r}: must have an update(n) method (a tqdm bar) or be None")
     chunks = _check_chunks(chunks)
-    results: list = [None] * len(chunks)
+    results: list = [None] * len(chunks) if keep else []
     for i, result in iter_chunks(fn, chunks, scheduler=scheduler, workers=workers, retries=retries,
                                  connect_timeout=connect_timeout, wait_timeout=wait_timeout, warm_first=warm_first,
                                  same_code=same_code):
-        results[i] = result
+        if keep:
+            results[i] = result
         if on_result is not None:
             on_result(i, result)
         if progress is not None:

@@ -139,11 +139,13 @@ def test_reproduce_writes_report_and_resumes(tmp_path, capsys, monkeypatch):
     assert html.count("data:image/png;base64,") >= 10
     obs = json.loads((out / "observations.json").read_text())
     assert len(obs) >= 12 and all(o["agrees"] for o in obs if "Lagrange 4 points" in o["where"])
-    n_runs = len(list((out / "runs").glob("*.json")))
-    assert n_runs > 50
-    # an interrupted sweep resumes: remove some runs and run again
-    for p in sorted((out / "runs").glob("*.json"))[:5]:
-        p.unlink()
+    from underwalk.studies.db import StudyDB
+
+    with StudyDB(out / "study.sqlite", create=False) as db:
+        n_runs = len(db)
+        assert n_runs > 50
+        # an interrupted sweep resumes: remove some runs and run again
+        assert db.delete(sorted(db.keys())[:5]) == 5
     capsys.readouterr()
     assert main(["reproduce", "--out", str(out), "--no-animation"]) == 0
     assert f"resumed {n_runs - 5} of {n_runs}" in capsys.readouterr().out

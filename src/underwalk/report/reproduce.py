@@ -7,12 +7,13 @@ limits, plus the Acrobot-like test of 4.1.1. The report (``report.md`` and a
 self-contained ``report.html``) sets each observation of the thesis (notes
 section 5) against what underwalk computes.
 
-The sweep resumes: each finished run's summary is kept in ``runs/`` under a
-key that hashes everything deciding its result (:meth:`RunSpec.key`,
-:mod:`underwalk.report.runs`: the specification, the scenario's values, the
-robot data, the constraints and the simulation-path sources); an interrupted
-``reproduce`` picks up where it stopped (``--fresh`` recomputes), and a
-damaged file in ``runs/`` is reported and recomputed.
+The sweep resumes: each finished run is kept in the study database
+``study.sqlite`` (:mod:`underwalk.studies.db`; list it with ``underwalk runs
+report/study.sqlite``) under a key that hashes everything deciding its result
+(:meth:`RunSpec.key`, :mod:`underwalk.studies.keys`: the specification, the
+scenario's values, the robot data, the constraints and the simulation-path
+sources); an interrupted ``reproduce`` picks up where it stopped (``--fresh``
+recomputes).
 """
 
 from __future__ import annotations
@@ -24,9 +25,9 @@ from pathlib import Path
 
 from ..scenario import load_scenario
 from ..sim.io import to_jsonable
+from ..studies.keys import content_hash, scenario_fingerprint, source_hash
 from ._figures import save_figure as _save
 from .document import Document
-from .runs import content_hash, read_stored_run, scenario_fingerprint, source_hash
 
 __all__ = ["RunSpec", "thesis_runs", "run_sweep", "reproduce"]
 
@@ -49,9 +50,9 @@ class RunSpec:
     why: str = ""
 
     def key(self) -> str:
-        """The resume key: :func:`~underwalk.report.runs.content_hash` of the specification, the
+        """The resume key: :func:`~underwalk.studies.keys.content_hash` of the specification, the
         scenario's values, robot data and constraints, the simulation-path sources and the version
-        (module :mod:`underwalk.report.runs`)."""
+        (module :mod:`underwalk.studies.keys`)."""
         from .. import __version__
 
         d = asdict(self)
@@ -118,35 +119,51 @@ def thesis_runs() -> list[RunSpec]:
     return runs
 
 
-def run_sweep(specs, runs_dir: Path, resume: bool = True, log=print):
+def run_sweep(specs, db_path: Path, resume: bool = True, log=print):
     """Run every spec (or reuse its stored summary); returns {spec: summary}.
 
-    A stored run is reused only if it is well formed and its key
-    (:meth:`RunSpec.key`) matches; a damaged or foreign file in ``runs_dir`` is
-    reported and recomputed. Each run is stored atomically as soon as it ends,
-    so an interrupted sweep (even ``kill -9``) resumes where it stopped.
+    The runs are kept in the study database ``db_path`` (:mod:`underwalk.studies.db`, the
+    whole summary in its ``summary`` column): a stored run is reused only if its key
+    (:meth:`RunSpec.key`) matches; each run is written in a transaction of its own as soon
+    as it ends, so an interrupted reproduction (even ``kill -9``) resumes where it stopped.
     """
-    from ..sim.io import atomic_write
+    from ..studies.db import StudyDB
+    from ..studies.progress import progress
 
-    runs_dir.mkdir(parents=True, exist_ok=True)
     out = {}
-    done = 0
-    for spec in specs:
-        key = spec.key()
-        path = runs_dir / f"{key}.json"
-        if resume:
-            stored = read_stored_run(path, key, log)
-            if stored is not None:
-                out[spec] = stored
-                done += 1
-                continue
-        res = spec.run()
-        summary = to_jsonable(res.summary())
-        atomic_write(path, json.dumps({"key": key, "spec": asdict(spec), "summary": summary}))
-        out[spec] = summary
+    with StudyDB(db_path, source="--out") as db:
+        if "scenario" not in db.meta():
+            db.set_meta(scenario="underwalk reproduce (thesis 4.1.1, 4.2)")
+        keys = {spec: spec.key() for spec in specs}
+        stored = db.get(set(keys.values())) if resume else {}
+        done = 0
+        with progress(len(specs), "reproduce") as bar:
+            for spec in specs:
+                row = stored.get(keys[spec])
+                if row is not None and isinstance(row.get("summary"), dict):
+                    out[spec] = row["summary"]
+                    done += 1
+                    bar.update(1)
+                    continue
+                summary = to_jsonable(spec.run().summary())
+                db.put([_row(spec, keys[spec], summary)])
+                out[spec] = summary
+                bar.update(1)
     if done:
-        log(f"  resumed {done} of {len(specs)} runs from {runs_dir}")
+        log(f"  resumed {done} of {len(specs)} runs from {db_path}")
     return out
+
+
+def _row(spec: RunSpec, key: str, sm: dict) -> dict:
+    """The study-database row of one reproduction run (its inputs, the metrics, the whole summary)."""
+    inputs = {k: v for k, v in asdict(spec).items() if k not in ("scenario", "why") and v is not None}
+    peak_t = list((sm.get("peak_torque") or {}).values())
+    peak_v = list((sm.get("peak_velocity") or {}).values())
+    return {"key": key, "scenario": spec.scenario, "status": sm["status"], "message": sm["message"],
+            "success": bool(sm["success"]), "inputs": inputs, "t_end": sm["t_end"], "step_length": sm["step_length"],
+            "min_clearance": sm["min_clearance"], "misalignment_max": sm["misalignment_max"], "effort": sm["effort"],
+            "peak_torque": max(peak_t) if peak_t else None, "peak_velocity": max(peak_v) if peak_v else None,
+            "nfev": (sm.get("integrator") or {}).get("nfev"), "steps": 1, "summary": sm}
 
 
 # ---------------------------------------------------------------------------- observations
@@ -334,7 +351,7 @@ def reproduce(out_dir="report", resume: bool = True, animation: bool = True, log
     specs = thesis_runs()
     log(f"running {len(specs)} simulations ...")
     resumed = []
-    S = run_sweep(specs, out / "runs", resume=resume, log=lambda m: (resumed.append(m), log(m)))
+    S = run_sweep(specs, out / "study.sqlite", resume=resume, log=lambda m: (resumed.append(m), log(m)))
     t_sweep = time.perf_counter() - t0
     doc = Document("underwalk: reproduction of the thesis experiments (4.1.1, 4.1.2, 4.2, 4.3)", out)
     doc.p("Generated by `underwalk reproduce`. Plant: the CTU 4-link (parameters from its parts list,"

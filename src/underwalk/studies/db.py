@@ -75,12 +75,16 @@ SUCCESS_STATUSES = ("foot_strike", "phase_end", "completed")
 _FIXED = (("key", "TEXT PRIMARY KEY"), ("scenario", "TEXT NOT NULL"), ("status", "TEXT NOT NULL"),
           ("message", "TEXT NOT NULL"), ("success", "INTEGER NOT NULL"),
           *((m, "INTEGER" if m in _INTEGER_METRICS else "REAL") for m in METRICS),
-          ("trajectory", "TEXT"), ("inputs", "TEXT NOT NULL"), ("written", "REAL NOT NULL"))
+          ("trajectory", "TEXT"), ("inputs", "TEXT NOT NULL"), ("written", "REAL NOT NULL"),
+          # the run's whole summary as JSON (events, per-joint peaks, ...) for the commands that report more than
+          # the metrics (reproduce); NULL where not kept
+          ("summary", "TEXT"))
 FIXED_COLUMNS = tuple(name for name, _ in _FIXED)
 _TEXT_FIXED = ("key", "scenario", "status", "message", "trajectory")
 #: row keys :meth:`StudyDB.put` accepts (``written`` too, so that a row of :meth:`StudyDB.get` can be put back;
 #: put sets it to the time of writing)
-_ROW_KEYS = frozenset(("key", "scenario", "status", "message", "success", "inputs", "trajectory", "written", *METRICS))
+_ROW_KEYS = frozenset(("key", "scenario", "status", "message", "success", "inputs", "trajectory", "written", "summary",
+                       *METRICS))
 #: names SQLite gives the row id (an input column of that name would hide it)
 _RESERVED = frozenset(("rowid", "oid", "_rowid_"))
 
@@ -556,8 +560,14 @@ class StudyDB:
             inputs_json = json.dumps(inputs)
         except (TypeError, ValueError) as exc:
             raise ParameterError(f"{where}: inputs = {_show(inputs)}: not JSON data ({exc})") from None
+        summary = row.get("summary")
+        if summary is not None:
+            try:
+                summary = json.dumps(_plain(summary), allow_nan=False)
+            except (TypeError, ValueError) as exc:
+                raise ParameterError(f"{where}: summary: not JSON data ({exc})") from None
         values = [key, scenario, status, message, int(success), *metrics,
-                  None if traj is None else Path(traj).as_posix(), inputs_json, time.time()]
+                  None if traj is None else Path(traj).as_posix(), inputs_json, time.time(), summary]
         return values + [_column_value(inputs.get(n)) for n in names], inputs
 
     @_locked
@@ -654,6 +664,11 @@ class StudyDB:
             out["inputs"] = json.loads(out["inputs"])
         except (TypeError, ValueError):
             raise ConfigError(f"{self._label}: run {out['key']}: its inputs are not JSON: {_show(out['inputs'])}") from None
+        if out.get("summary") is not None:
+            try:
+                out["summary"] = json.loads(out["summary"])
+            except (TypeError, ValueError):
+                out["summary"] = None          # a damaged summary is not used: the run counts as not stored
         return out
 
     @_locked

@@ -216,7 +216,7 @@ def run_study(sc, points, db, *, fresh: bool = False, chunk: int = DEFAULT_CHUNK
         if scheduler is not None or workers is not None:
             from .distributed import run_chunks
 
-            run_chunks(run_chunk, args, scheduler=scheduler, workers=workers, on_result=write)
+            run_chunks(run_chunk, args, scheduler=scheduler, workers=workers, on_result=write, keep=False)
         elif prepared is not None:
             from .batch import run_prepared
 

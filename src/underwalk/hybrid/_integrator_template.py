@@ -704,12 +704,17 @@ def _batch_one(r, method, X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_poin
     """Run r of the batch: the phase, then the metrics of StepResult.metrics at its stored points."""
     n = N
     m = 2 * n
-    s = S[r]
-    pp = PP[r]
+    # copies of this run's inputs: arrays of its own, so that the threads never touch the reference
+    # counts of shared arrays (contended atomics on one cache line cost more than the copies)
+    s = S[r].copy()
+    pp = PP[r].copy()
     cd = CDS[r]
+    act = act.copy()
+    gk = gk.copy()
+    lim = s[BS_VMAX:BS_MIN_STEP + 1].copy()
     npts, T, X, status, nev, EC, ET, EX, EG, st, US = simulate(
-        method, X0[r], s[BS_T0], s[BS_T_MAX], s[BS_RTOL], s[BS_ATOL], s[BS_H_INIT], s[BS_H_MAX], pp, SAME[r], act,
-        cd, C[r], G[r], gk, GP[r], s[BS_VMAX:BS_MIN_STEP + 1], max_points, max_events)
+        method, X0[r].copy(), s[BS_T0], s[BS_T_MAX], s[BS_RTOL], s[BS_ATOL], s[BS_H_INIT], s[BS_H_MAX], pp, SAME[r],
+        act, cd, C[r].copy(), G[r].copy(), gk, GP[r].copy(), lim, max_points, max_events)
     OI[r, BI_STATUS] = status
     OI[r, BI_NPTS] = npts
     OI[r, BI_NEV] = nev

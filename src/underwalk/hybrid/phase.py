@@ -283,7 +283,9 @@ def run_phase_batch(phases, x0, t_max, *, t0: float = 0.0, strike_distance=0.05,
     C = np.ascontiguousarray(np.stack([ph.c for ph in phases]))
     G = np.ascontiguousarray(np.stack([ph.ground for ph in phases]))
     GP = np.ascontiguousarray(np.stack([ph.gp for ph in phases]))
-    CDS = typed.List([ph.cd for ph in phases])
+    # every run gets its own copy of its controller data: runs sharing a simulator would otherwise share its
+    # arrays, and the threads would contend for the reference counts of the same arrays on every evaluation
+    CDS = typed.List([tuple(np.array(a, copy=True) for a in ph.cd) for ph in phases])
     m = first.act.size
     k = int(M.n_outputs(first.cd))
     OI = np.zeros((R, M.BI_SIZE), dtype=np.int64)

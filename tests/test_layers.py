@@ -17,6 +17,7 @@ LAYERS = [
     {"errors"},
     {"limits"},
     {"_validate"},
+    {"progress"},
     {"viz"},
     {"model"},
     {"robots"},

@@ -357,16 +357,21 @@ def test_robustness_is_reproducible_and_resumes_without_loss_or_duplicates(tmp_p
         if done == 2:
             raise Stop
 
+    from underwalk.studies.db import StudyDB
+
     with pytest.raises(Stop):
         robustness(sc, out=tmp_path / "b", progress=stop_after_two, **kw)
-    files = sorted(p.name for p in (tmp_path / "b" / "samples").iterdir())
-    assert files == ["sample-00000.json", "sample-00001.json"]
-    # a damaged sample file is recomputed, not trusted
-    (tmp_path / "b" / "samples" / "sample-00001.json").write_text('{"index": 1, "key"')
+    with StudyDB(tmp_path / "b" / "study.sqlite", create=False) as db:
+        assert sorted(r["inputs"]["sample"] for r in db.rows()) == [0, 1]
+        # a sample whose record is not this study's is recomputed, not trusted
+        row = next(r for r in db.rows() if r["inputs"]["sample"] == 1)
+        row["summary"] = {"index": 1, "key": "another study"}
+        db.put([row])
     resumed = robustness(sc, out=tmp_path / "b", **kw)
     assert resumed.reused == 1 and resumed.computed == 4
     assert resumed.records == full.records                   # the same samples, each once, bit for bit
-    assert sorted(p.name for p in (tmp_path / "b" / "samples").iterdir()) == [f"sample-{i:05d}.json" for i in range(5)]
+    with StudyDB(tmp_path / "b" / "study.sqlite", create=False) as db:
+        assert sorted(r["inputs"]["sample"] for r in db.rows()) == list(range(5))
     assert not list((tmp_path / "b").rglob("*.tmp"))
     again = robustness(sc, out=tmp_path / "b", **kw)
     assert again.computed == 0 and again.reused == 5 and again.summary["fraction_walked"] == full.summary["fraction_walked"]

@@ -15,6 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import underwalk.scenario as scenario_module
+from underwalk import progress as P
 from underwalk.errors import ConfigError, ParameterError, UnderwalkError
 from underwalk.model.chain import THESIS_FOUR_LINK
 from underwalk.model.params import ChainParams, Link
@@ -22,7 +23,6 @@ from underwalk.robots import four_link_ctu, rabbit
 from underwalk.robots.four_link import Walker
 from underwalk.robots.links import data_path, parse_links
 from underwalk.scenario import Scenario, load_scenario, scenario_names
-from underwalk.studies import progress as P
 from underwalk.studies import sampling as S
 
 
@@ -129,9 +129,10 @@ def test_parse_any_text_one_clear_error(text):
         assert s.kind in ("value", "list", "grid", "range") and s.path
 
 
-def test_parse_bounds():
+def test_parse_bounds(monkeypatch):
     with pytest.raises(ParameterError, match="sweep_runs.*UNDERWALK_MAX_SWEEP_RUNS"):
         S.parse_set("control.gain=0:1:1e-300")
+    monkeypatch.setenv("UNDERWALK_MAX_SWEEP_RUNS", "10000")
     with pytest.raises(ParameterError, match="sweep_runs"):
         S.parse_set("control.gain=" + ",".join(["1"] * 10_001))
     with pytest.raises(ConfigError, match="more than"):

@@ -18,17 +18,24 @@ def _run(args) -> int:
     loop = {k: getattr(args, k) for k in ("rate", "delay", "counts", "noise_std", "velocity", "max_torque",
                                           "plant_error") if getattr(args, k, None) is not None}
 
-    def progress(done, total, rec, reused):
-        if not args.quiet:
-            how = "reused" if reused else f"{rec['status']}, {rec['steps_completed']} steps"
-            print(f"  sample {done}/{total} (seed {rec['seed']}): {how}", file=sys.stderr, flush=True)
-
     if args.margins is not None:
         return _margins(args, sc, loop)
     if args.samples is None:
         raise ConfigError("--samples is needed (or --margins for the bisection of the settings)")
-    res = robustness(sc, samples=args.samples, steps=args.steps, out=args.out, seed=args.seed, realloop=loop,
-                     dq1=args.dq1, gain=args.gain, worst=args.worst, figures=not args.no_figures, progress=progress)
+    from ..progress import progress as bar_of
+
+    failed = [0]
+    with bar_of(args.samples if not args.quiet else 0, f"robustness {sc.name}", unit="sample") as bar:
+        def progress(done, total, rec, reused):
+            # a bar with the rate and time left on a terminal, nothing in a pipe or a log (or with --quiet)
+            if not args.quiet:
+                failed[0] += 0 if rec["walked"] else 1
+                bar.update(1)
+                bar.note(f"{failed[0]} did not walk {args.steps} steps")
+
+        res = robustness(sc, samples=args.samples, steps=args.steps, out=args.out, seed=args.seed, realloop=loop,
+                         dq1=args.dq1, gain=args.gain, worst=args.worst, figures=not args.no_figures,
+                         progress=progress)
     s = res.summary
     if args.json:
         print(json.dumps(to_jsonable(s)))

@@ -403,10 +403,13 @@ def design_gait(robot: str = "compass-gait", *, speed: float, step_length: float
     cost_scale = max(1.0, (problem.weight * 0.1) ** 2)
     if o0.ok and math.isfinite(o0.objective) and o0.objective > 0:
         cost_scale = o0.objective
+    from ..progress import progress as bar_of
+
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
     best = None            # (rank, x)
     records, total_iter = [], 0
+    bar = bar_of(starts, f"design {robot}", unit="start") if progress else None
     for k in range(starts):
         xs = base.copy()
         if k > 0:
@@ -419,11 +422,11 @@ def design_gait(robot: str = "compass-gait", *, speed: float, step_length: float
 
         def cb(xk, k=k, ev=ev, it=it):
             it[0] += 1
-            if progress:
+            if bar is not None:
                 f, g, h = ev.values(xk)
                 viol = max(float(np.max(-g, initial=0.0)), float(np.max(np.abs(h), initial=0.0)))
-                print(f"design {robot}: start {k + 1}/{starts} iteration {it[0]}: cost {f * cost_scale:.6g} N^2 m,"
-                      f" max violation {viol:.3g}", file=sys.stderr, flush=True)
+                bar.note(f"start {k + 1}/{starts} iteration {it[0]}: cost {f * cost_scale:.6g} N^2 m,"
+                         f" max violation {viol:.3g}")
 
         if max(float(np.max(-g0, initial=0.0)), float(np.max(np.abs(h0), initial=0.0))) > FEAS_TOL:
             xs, n1 = _restore(ev, xs, bounds, max_iter)
@@ -445,9 +448,13 @@ def design_gait(robot: str = "compass-gait", *, speed: float, step_length: float
             and abs(o.objective - best[0][1]) <= 1e-6 * abs(best[0][1])
         if best is None or rank < best[0]:
             best = (rank, r.x.copy(), bool(r.success), o)
+        if bar is not None:
+            bar.update(1)
         if again:              # two converged starts found the same optimum: the remaining starts are skipped
             records[-1]["note"] = "same optimum as an earlier start; remaining starts skipped"
             break
+    if bar is not None:
+        bar.close()
     elapsed = time.perf_counter() - t0
     _, x, success, o = best
     margins = _margins(o)
@@ -484,9 +491,12 @@ def _chain(robot: str, speeds, starts: int, kw: dict, progress, label: str = "",
     out, prev = [], None
     if x_start is not None:
         prev = type("Start", (), {"x": np.asarray(x_start, float)})()
-    for k, v in enumerate(speeds):
-        if progress:
-            print(f"design sweep {robot}{label}: speed {v:g} m/s ({k + 1}/{len(speeds)})", file=sys.stderr, flush=True)
+    from ..progress import progress as bar_of
+
+    bar = bar_of(len(speeds), f"design sweep {robot}{label}", unit="speed") if progress else None
+    for v in speeds:
+        if bar is not None:
+            bar.note(f"speed {v:g} m/s")
         res = None
         if prev is not None:
             res = design_gait(robot, speed=v, starts=1, x0=prev.x, progress=False, **kw)
@@ -495,6 +505,10 @@ def _chain(robot: str, speeds, starts: int, kw: dict, progress, label: str = "",
         out.append(res)
         if res.feasible:
             prev = res
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
     return out
 
 

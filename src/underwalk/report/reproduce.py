@@ -127,8 +127,8 @@ def run_sweep(specs, db_path: Path, resume: bool = True, log=print):
     (:meth:`RunSpec.key`) matches; each run is written in a transaction of its own as soon
     as it ends, so an interrupted reproduction (even ``kill -9``) resumes where it stopped.
     """
+    from ..progress import progress
     from ..studies.db import StudyDB
-    from ..studies.progress import progress
 
     out = {}
     with StudyDB(db_path, source="--out") as db:

@@ -32,7 +32,7 @@ __all__ = ["content_hash", "source_hash", "scenario_fingerprint", "robot_fingerp
 #: underwalk sub-packages that do not change a run's numbers (left out of :func:`source_hash`)
 _PRESENTATION = ("cli", "report", "viz", "web", "export")
 #: modules of ``studies`` that keep, draw or distribute results without changing them
-_BOOKKEEPING = ("studies/db.py", "studies/plots.py", "studies/progress.py", "studies/distributed.py",
+_BOOKKEEPING = ("studies/db.py", "studies/plots.py", "progress.py", "studies/distributed.py",
                 "studies/figures.py", "studies/keys.py")
 
 def _canonical(obj):

@@ -13,12 +13,13 @@ reproduces them.
 Output folder::
 
     study.json              the study's settings and their key (SHA-256)
-    samples/sample-NNNNN.json   one per sample, written atomically when it is done
+    study.sqlite            the study database (underwalk.studies.db): one row per sample, written in a
+                            transaction of its own when it is done (``underwalk runs DIR/study.sqlite``)
     summary.json            fraction that walked K steps, quantiles of the metrics, worst cases
     worst/sample-NNNNN.toml the worst samples as scenario files
     robustness.png          distributions
 
-Resumable: a sample whose JSON exists with the study's key is read, not
+Resumable: a sample stored in the database with the study's key is read, not
 recomputed; a folder holding another study (other key) is refused. An
 interrupted study (Ctrl-C, a killed process) loses at most the sample that was
 running.
@@ -94,6 +95,14 @@ def _record(index: int, seed_i: int, res, phase, key: str) -> dict:
             "peak_torque": peak, "max_output_error": rep["max_output_error"],
             "saturated_samples": rep["saturated_samples"], "samples": rep["samples"],
             "plant": [float(v) for v in phase.plant.p]}
+
+
+def _row(key: str, sc, rec: dict) -> dict:
+    """The study-database row of one sample (its inputs, the metrics, the whole record)."""
+    return {"key": key, "scenario": sc.source, "status": rec["status"], "message": rec["message"],
+            "success": bool(rec["walked"]), "inputs": {"sample": rec["index"], "seed": rec["seed"]},
+            "t_end": rec["t_end"], "step_length": rec["mean_step_length"], "peak_torque": rec["peak_torque"],
+            "steps": rec["steps_completed"], "summary": rec}
 
 
 def _quantiles(vals) -> dict | None:
@@ -173,8 +182,6 @@ def robustness(sc, *, samples: int, steps: int, out, seed: int = 0, realloop: di
     config = {"version": STUDY_VERSION, "scenario": sc.data, "steps": K, "seed": seed, "realloop": base}
     key = hashlib.sha256(json.dumps(to_jsonable(config), sort_keys=True).encode()).hexdigest()
     out = prepare_out_dir(out)
-    sdir = out / "samples"
-    sdir.mkdir(exist_ok=True)
     study = out / "study.json"
     if study.exists():
         try:
@@ -187,31 +194,35 @@ def robustness(sc, *, samples: int, steps: int, out, seed: int = 0, realloop: di
     else:
         atomic_write(study, json.dumps(to_jsonable({"key": key, **config, "samples": N}), indent=1))
 
+    from .db import StudyDB
+    from .keys import content_hash
+
     records = []
     computed = reused = 0
-    for i in range(N):
-        path = sdir / f"sample-{i:05d}.json"
-        rec = None
-        if path.exists():
-            try:
-                rec = json.loads(path.read_text())
-            except (OSError, ValueError):
-                rec = None
+    with StudyDB(out / "study.sqlite", source="--out") as db:
+        if "scenario" not in db.meta():
+            db.set_meta(scenario=sc.source, study="robustness", study_key=key,
+                        inputs=[{"name": "sample", "kind": "grid", "values": [0, N - 1]}])
+        keys = [content_hash("robustness-sample", key, i) for i in range(N)]
+        stored = db.get(set(keys))
+        for i in range(N):
+            row = stored.get(keys[i])
+            rec = row.get("summary") if row else None
             if not isinstance(rec, dict) or rec.get("key") != key or rec.get("index") != i:
                 rec = None
-        was_reused = rec is not None
-        if rec is None:
-            s_i = sample_seed(seed, i)
-            setup = walker_from_scenario(sc, steps=K, realloop={**base, "seed": s_i})
-            res = setup.run()
-            rec = to_jsonable(_record(i, s_i, res, setup.walker.phase, key))
-            atomic_write(path, json.dumps(rec, indent=1))
-            computed += 1
-        else:
-            reused += 1
-        records.append(rec)
-        if progress is not None:
-            progress(i + 1, N, rec, was_reused)
+            was_reused = rec is not None
+            if rec is None:
+                s_i = sample_seed(seed, i)
+                setup = walker_from_scenario(sc, steps=K, realloop={**base, "seed": s_i})
+                res = setup.run()
+                rec = to_jsonable(_record(i, s_i, res, setup.walker.phase, key))
+                db.put([_row(keys[i], sc, rec)])      # one transaction: a killed study loses only the running sample
+                computed += 1
+            else:
+                reused += 1
+            records.append(rec)
+            if progress is not None:
+                progress(i + 1, N, rec, was_reused)
 
     walked = [r for r in records if r["walked"]]
     # worst: fewest steps, then the earliest end; among those that walked, the largest constraint error, then

@@ -182,7 +182,7 @@ def run_study(sc, points, db, *, fresh: bool = False, chunk: int = DEFAULT_CHUNK
     scheduler, workers
         Run the chunks on a Dask cluster (:func:`underwalk.studies.distributed.run_chunks`).
     progress : bool
-        A progress bar on a terminal (:mod:`underwalk.studies.progress`).
+        A progress bar on a terminal (:mod:`underwalk.progress`).
     plan : tuple, optional
         :func:`plan_study` of the same points, if already made (the command plans before it opens the database).
 
@@ -191,7 +191,7 @@ def run_study(sc, points, db, *, fresh: bool = False, chunk: int = DEFAULT_CHUNK
     StudyReport
         Every point's row, in the order of ``points``.
     """
-    from .progress import progress as bar_of
+    from ..progress import progress as bar_of
 
     t0 = time.perf_counter()
     if not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1:

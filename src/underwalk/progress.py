@@ -2,7 +2,7 @@
 
 ::
 
-    from underwalk.studies.progress import progress
+    from underwalk.progress import progress
 
     with progress(len(points), "sweep thesis-lagrange4") as bar:
         for chunk in chunks:
@@ -23,7 +23,7 @@ import os
 import sys
 from typing import IO
 
-from ..errors import ConfigError
+from .errors import ConfigError
 
 __all__ = ["Progress", "progress", "progress_enabled", "ENV"]
 

@@ -368,6 +368,7 @@ class Scenario:
     data: dict
     source: str = "<memory>"
     _robot: object = field(default=None, repr=False)
+    _constraints: object = field(default=None, repr=False)
 
     @property
     def name(self) -> str:
@@ -402,12 +403,18 @@ class Scenario:
         return self._robot
 
     def constraints(self):
-        """The ConstraintSet this scenario uses."""
-        from . import constraints as C
-
+        """The ConstraintSet this scenario uses (built once per scenario)."""
         if self.method == "embedding":
             raise ConfigError(f"{self.source}: the embedding method has no three-constraint set"
                               " (its knees follow Phi3bar(q2), Phi4bar(q2); see underwalk.embedding)")
+        if self._constraints is not None:
+            return self._constraints
+        self._constraints = self._build_constraints()
+        return self._constraints
+
+    def _build_constraints(self):
+        from . import constraints as C
+
         cons = self.data["constraints"]
         model = self.robot()
         try:

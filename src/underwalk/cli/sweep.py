@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 
 from ..errors import UnderwalkError
 
@@ -73,6 +74,7 @@ def _run(args) -> int:
     for line in sampling.notes(sc.data, [s.name for s in specs], sc.source):
         print(f"  note: {line}", file=sys.stderr)
     out = prepare_out_dir(args.out, "--out")
+    t_plan = time.perf_counter()
     try:
         plan = plan_study(sc, points)                     # every value checked before the database is opened
     except UnderwalkError as exc:
@@ -92,6 +94,7 @@ def _run(args) -> int:
                                plan=plan)
         except UnderwalkError as exc:
             raise _with_flags(exc, args) from None
+        report.wall_time_s = time.perf_counter() - t_plan      # the study: planning (every point checked) and runs
         if args.trajectories:
             _save_trajectories(sc, points, report, db)
         table = db.export(out / "sweep.csv")

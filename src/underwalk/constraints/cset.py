@@ -253,7 +253,17 @@ class ConstraintSet(Mapping):
     # ------------------------------------------------------------------ compiled form
 
     def packed(self) -> Packed:
-        """All constraints as padded piecewise-polynomial arrays (see :class:`Packed`)."""
+        """All constraints as padded piecewise-polynomial arrays (see :class:`Packed`).
+
+        Computed once per set (the set does not change) and handed out as fresh copies.
+        """
+        cached = getattr(self, "_packed_cache", None)
+        if cached is None:
+            cached = self._pack()
+            self._packed_cache = cached
+        return Packed(cached.breaks.copy(), cached.nbreaks.copy(), cached.coefs.copy())
+
+    def _pack(self) -> Packed:
         forms = [f.to_ppoly() for f in self._table.values()]
         B = max(b.size for b, _ in forms)
         order = max(c.shape[1] for _, c in forms)

@@ -153,6 +153,7 @@ def prepare_points(scenario, points=None, flag: str = "point") -> list[Prepared]
     initial = {n for n in names if sampling.parse_path(sampling.ALIASES.get(n, n), f"{flag} {n}")[0] == "initial"}
     base_id = content_hash({k: v for k, v in base.items() if k != "initial"})
     groups: dict = {}
+    models: dict = {}        # robot and constraints, shared by groups that differ in other values (gains, stop, ...)
     out = []
     for p in points:
         # the simulator depends on the values outside [initial] only: one per distinct set of them
@@ -160,14 +161,18 @@ def prepare_points(scenario, points=None, flag: str = "point") -> list[Prepared]
         gid = (base_id, tuple(sorted((k, repr(v)) for k, v in rest.items())))
         if gid not in groups:
             gdata = sampling.apply(base, rest, sc.source, flag) if rest else base
-            sci = Scenario(gdata, sc.source)
+            head = gdata.get("scenario", {})
+            rkey = content_hash(head.get("robot"), head.get("coordinates"), gdata.get("robot"))
+            ckey = content_hash(rkey, gdata.get("constraints"))
+            sci = Scenario(gdata, sc.source, models.get(rkey), models.get(ckey))
             sim, _q0, _dq0, target, _label = sci.step_setup()
+            models[rkey], models[ckey] = sci._robot, sci._constraints
             group = content_hash(base_id, {k: v for k, v in gdata.items() if k != "initial"})
             groups[gid] = (sci, sim, None if target is None else np.asarray(target, dtype=float), group)
         sci, sim, target, group = groups[gid]
         data = _with_initial(sci.data, {k: v for k, v in p.items() if k in initial}, sc.source, flag) \
             if len(rest) < len(p) else sci.data
-        sci_p = sci if data is sci.data else Scenario(data, sc.source, sci._robot)
+        sci_p = sci if data is sci.data else Scenario(data, sc.source, sci._robot, sci._constraints)
         q0, dq0 = sci_p.initial_state(sim.constraints, sim.stop.max_velocity)
         label = " ".join(f"{k}={v:g}" if isinstance(v, (int, float)) else f"{k}={v}" for k, v in p.items())
         out.append(Prepared(p, data, group, sim, np.concatenate([q0, dq0]), target, label or sc.name))

@@ -97,3 +97,19 @@ def test_bad_point_and_unsupported_scenario_messages():
         run_batch("thesis-embedding", [{}])
     with pytest.raises(ConfigError, match="no points"):
         run_batch("thesis-lagrange4", [])
+
+
+def test_a_start_below_hip_min_is_a_fall_at_once_in_both_paths():
+    # the hip of (4.27) is 0.505 m high: hip_min = 0.75 m is violated at the start (it used to go unnoticed:
+    # the guard only fired on a crossing from above)
+    from underwalk.scenario import Scenario
+    from underwalk.studies.sampling import apply
+
+    sc = load_scenario("thesis-lagrange4")
+    point = {"stop.hip_min": 0.75}
+    single = Scenario(apply(sc.data, point, sc.source), sc.source).run()
+    assert single.status == "fall" and single.t_end == 0.0
+    assert "hip dropped below hip_min = 0.75 m" in single.message
+    res = run_batch(sc, [point, {"stop.hip_min": 0.3}])
+    assert list(res.status) == ["fall", "foot_strike"]
+    _check_equal(res, 0, single)

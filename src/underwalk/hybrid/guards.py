@@ -128,8 +128,9 @@ def stop_guards(model, stop) -> list[Guard]:
     if stop.phase_end is not None:
         out.append(Guard("phase_end", "phase", +1, "stop", "phase_end", float(stop.phase_end)))
     if stop.hip_min is not None:
+        # a start with the hip already below hip_min is a fall at t = 0 (it cannot cross from above)
         out.append(Guard("fall_hip", "joint_height", -1, "stop", "fall", float(stop.hip_min),
-                         joint=hip_joint(model)))
+                         joint=hip_joint(model), at_start=1))
     if stop.q1_reverse:
         out.append(Guard("fall_reverse", "phase_rate", -1, "stop", "fall"))
     return out

@@ -2,10 +2,13 @@
 
 See docs/design.md. :func:`design_gait` returns a :class:`DesignResult`; :func:`write_gait` /
 :func:`read_gait` store it as a gait file (TOML) that ``underwalk walk`` and ``underwalk gait`` accept.
+A robot is a name of :data:`ROBOTS` or a robot file, designed in the family its structure matches
+(:func:`load_robot`, :mod:`underwalk.design.robot`).
 """
 
 from .problem import GaitProblem, Limits, Orbit, RobotSpec, Targets
+from .robot import load_robot
 from .solve import ROBOTS, DesignResult, design_gait, design_sweep
 
 __all__ = ["GaitProblem", "Limits", "Orbit", "RobotSpec", "Targets", "ROBOTS", "DesignResult", "design_gait",
-           "design_sweep"]
+           "design_sweep", "load_robot"]

@@ -122,7 +122,7 @@ class RobotSpec:
     Attributes
     ----------
     name : str
-        underwalk robot name (``underwalk.robots.get``).
+        underwalk robot name (``underwalk.robots.get``), or the name a robot file gives its robot.
     c : tuple of float
         Default phase weights ``theta = c . q``.
     knees : tuple of (int, int) or ()
@@ -130,6 +130,14 @@ class RobotSpec:
     clearance : bool
         Whether a clearance profile applies (False for straight legs: a compass gait's swing foot
         must pass through the ground at mid-stance; only "no strike ahead" is imposed).
+    coordinates : str
+        The model's coordinates as a scenario names them (``chain``, ``thesis``, ``tree``).
+    family : str
+        The designer's family (:data:`underwalk.design.robot.FAMILIES`) whose reference start is used.
+    perm : tuple of int
+        ``perm[i]``: the model coordinate of the family's canonical coordinate ``i`` (empty: identity).
+    source : str or None
+        Absolute path of the robot file (None for a named robot).
     """
 
     name: str
@@ -138,6 +146,9 @@ class RobotSpec:
     clearance: bool = True
     coordinates: str = "chain"
     builder: object = field(default=None, repr=False, compare=False)
+    family: str = ""
+    perm: tuple = ()
+    source: str | None = None
 
 
 def chebyshev_nodes(N: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

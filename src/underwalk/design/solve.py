@@ -18,11 +18,13 @@ import math
 import sys
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from ..errors import ParameterError
-from .problem import GaitProblem, Limits, RobotSpec, Targets
+from .problem import GaitProblem, Limits, Targets
+from .robot import ROBOTS, load_robot
 
 __all__ = ["DesignResult", "design_gait", "design_sweep", "robot_spec", "ROBOTS", "FEAS_TOL"]
 
@@ -34,35 +36,9 @@ FEAS_TOL = 1e-6
 #: nodes is far below this)
 GRID_MARGIN = 2e-3
 
-#: robots the designer knows
-ROBOTS = ("compass-gait", "four-link-ctu", "three-link-walker", "rabbit", "rabbit-hzd2003")
-
-
-def robot_spec(name: str):
-    """``(model, RobotSpec, (A0 (k, M0+1) reference coefficients as a function of M, theta-))`` of a robot."""
-    from .. import robots
-
-    if name == "compass-gait":
-        model = robots.compass_gait()
-        return model, RobotSpec("compass-gait", (1.0, 0.0), knees=(), clearance=False, coordinates="chain")
-    if name == "four-link-ctu":
-        model = robots.four_link_ctu()
-        l1, l2 = model.params.links[0].length, model.params.links[1].length
-        # theta = q1 + l2/(l1+l2) q3: the stance-foot-to-hip angle to first order in the knee angle
-        # (exact for l1 = l2); stance knee q3 <= limit, swing knee -q4 <= limit (no hyperextension)
-        return model, RobotSpec("four-link-ctu", (1.0, 0.0, l2 / (l1 + l2), 0.0), knees=((2, 1), (3, -1)),
-                                clearance=True, coordinates="thesis")
-    if name in ("rabbit", "rabbit-hzd2003"):
-        model = robots.get(name)
-        lt, lf = model.params.links[0].length, model.params.links[1].length
-        # q1 stance tibia, q2 stance knee, q3 hip, q4 swing knee, q5 torso: theta = q1 + lf/(lt+lf) q2, the
-        # stance foot-to-hip angle to first order in the knee (exact for equal tibia and femur, as on RABBIT)
-        return model, RobotSpec(name, (1.0, lf / (lt + lf), 0.0, 0.0, 0.0), knees=((1, 1), (3, -1)),
-                                clearance=True, coordinates="tree")
-    if name == "three-link-walker":
-        model = robots.get(name)
-        return model, RobotSpec(name, (1.0, 0.0, 0.0), knees=(), clearance=False, coordinates="tree")
-    raise ParameterError(f"robot {name!r}: the designer knows {', '.join(ROBOTS)}")
+def robot_spec(robot):
+    """``(model, RobotSpec)`` of a named robot (:data:`ROBOTS`) or a robot file (:func:`underwalk.design.robot.load_robot`)."""
+    return load_robot(robot)
 
 
 def _fit(s, Y, M):
@@ -71,13 +47,31 @@ def _fit(s, Y, M):
     return np.linalg.lstsq(B, Y.T, rcond=None)[0].T
 
 
+def _perm(problem: GaitProblem) -> list[int]:
+    """The model coordinate of each of the family's canonical coordinates (``RobotSpec.perm``; identity if empty)."""
+    return list(problem.spec.perm) or list(range(problem.model.n))
+
+
+def _to_model(perm: list[int], v_can) -> np.ndarray:
+    """A vector (or rows) in the family's canonical coordinates, in the model's coordinates."""
+    v_can = np.asarray(v_can, dtype=float)
+    v = np.empty_like(v_can)
+    v[perm, ...] = v_can
+    return v
+
+
 def _rabbit_guess(problem: GaitProblem, L: float):
     """A symmetric RABBIT step of length ``L``: knees bent 0.15 rad, torso leaning 0.1 rad, the swing knee
-    folding mid-swing; the hip angle at the strike from the swing foot on the ground (bisection)."""
+    folding mid-swing; the hip angle at the strike from the swing foot on the ground (bisection).
+
+    Written in RABBIT's coordinates (q1 stance tibia, q2 stance knee, q3 hip, q4 swing knee, q5 torso) and
+    mapped to the model's by ``RobotSpec.perm``.
+    """
     from ..model.contact import relabel
 
-    m, M, c = problem.model, problem.M, problem.c
-    lt, lf = m.params.links[0].length, m.params.links[1].length
+    m, M, perm = problem.model, problem.M, _perm(problem)
+    c = problem.c[perm]                       # canonical phase weights
+    lt, lf = m.params.links[0].length, m.params.links[m.params.path()[1]].length
     thm = math.asin(min(0.9, L / (2 * (lt + lf))))
     knee, lean = 0.15, 0.1
     q = np.zeros(5)
@@ -87,7 +81,7 @@ def _rabbit_guess(problem: GaitProblem, L: float):
 
     def h(q3):
         q[2] = q3
-        return float(m.foot_position(q)[1])
+        return float(m.foot_position(_to_model(perm, q))[1])
 
     lo, hi = math.pi - 1.5, math.pi - 1e-3    # the swing foot ahead: hip angle below pi (pi: the feet together)
     for _ in range(80):                  # bisection on the swing-foot height (bounded)
@@ -97,45 +91,55 @@ def _rabbit_guess(problem: GaitProblem, L: float):
         else:
             hi = mid
     q[2] = 0.5 * (lo + hi)
-    q_p = relabel(m, q)
+    qm = _to_model(perm, q)
+    q_p = relabel(m, qm)
     act = problem.act
-    A = np.array([np.linspace(q_p[j], q[j], M + 1) for j in act])
-    A[act.index(3), 1:M] += 0.6 * np.sin(np.pi * np.arange(1, M) / M)    # fold the swing knee mid-swing
-    return A, float(c @ q)
+    A = np.array([np.linspace(q_p[j], qm[j], M + 1) for j in act])
+    A[act.index(perm[3]), 1:M] += 0.6 * np.sin(np.pi * np.arange(1, M) / M)    # fold the swing knee mid-swing
+    return A, float(problem.c @ qm)
 
 
 def initial_guess(problem: GaitProblem) -> np.ndarray:
-    """The deterministic start: the robot's reference posture as Bezier coefficients of degree ``M``.
+    """The deterministic start: the family's reference posture as Bezier coefficients of degree ``M``.
 
     compass gait: the symmetric step of the target length (stance angle ``theta-`` = asin(L / 2l)), the swing
-    leg moving linearly between the mirrored postures. CTU 4-link: the thesis's Lagrange constraints
+    leg moving linearly between the mirrored postures. Three-link walker: the same with the torso leaning
+    0.1 rad forward. RABBIT: :func:`_rabbit_guess`. CTU 4-link: the thesis's Lagrange constraints
     (4.31), (4.32), (4.30) from the posture (4.27), sampled in ``q1`` and refitted in ``s`` of ``theta = c . q``.
+    Each is written in the family's canonical coordinates and mapped to the model's (``RobotSpec.perm``).
     """
     M, spec, m = problem.M, problem.spec, problem.model
     L = problem.targets.step_length
-    if spec.name == "compass-gait":
+    family = spec.family or ("rabbit" if spec.name == "rabbit-hzd2003" else spec.name)
+    perm, act = _perm(problem), problem.act
+    if family == "compass-gait":
         leg = m.params.links[0].length
         thm = math.asin(min(0.9, (0.5 if L is None else L) / (2 * leg)))
-        A = np.linspace(math.pi + 2 * thm, math.pi - 2 * thm, M + 1)[None, :]
-        return problem.pack(A, thm)
-    if spec.name == "three-link-walker":
+        A = np.zeros((2, M + 1))
+        A[1] = np.linspace(math.pi + 2 * thm, math.pi - 2 * thm, M + 1)
+        return problem.pack(_to_model(perm, A)[act], thm)
+    if family == "three-link-walker":
         leg = m.params.links[0].length
         thm = math.asin(min(0.9, (0.5 if L is None else L) / (2 * leg)))
         lean = 0.1                         # torso absolute angle q1 + q3 [rad], leaning forward
-        A = np.stack([np.linspace(math.pi + 2 * thm, math.pi - 2 * thm, M + 1),
-                      np.linspace(lean + thm, lean - thm, M + 1)])
-        return problem.pack(A, thm)
-    if spec.name in ("rabbit", "rabbit-hzd2003"):
+        A = np.zeros((3, M + 1))
+        A[1] = np.linspace(math.pi + 2 * thm, math.pi - 2 * thm, M + 1)
+        A[2] = np.linspace(lean + thm, lean - thm, M + 1)
+        return problem.pack(_to_model(perm, A)[act], thm)
+    if family == "rabbit":
         return problem.pack(*_rabbit_guess(problem, 0.4 if L is None else L))
+    if family != "four-link-ctu":
+        raise ParameterError(f"{spec.name}: no reference start for design family {family!r}")
     from ..constraints import preset
 
     cs = preset("lagrange4")
     q1 = np.linspace(-0.1213, 0.3390, 60)
-    Y = np.array([cs.evaluate(v)[0] for v in q1]).T           # (3, 60): q2, q3, q4
-    c = problem.c
-    theta = c[0] * q1 + c[problem.act] @ Y
+    Y = np.array([cs.evaluate(v)[0] for v in q1]).T           # (3, 60): thesis q2, q3, q4
+    Qm = _to_model(perm, np.vstack([q1, Y]))                   # (4, 60) in the model's coordinates
+    c, u = problem.c, problem.u
+    theta = c[u] * Qm[u] + c[act] @ Qm[act]
     s = (theta - theta[0]) / (theta[-1] - theta[0])
-    return problem.pack(_fit(s, Y, M), float(theta[-1]))
+    return problem.pack(_fit(s, Qm[act], M), float(theta[-1]))
 
 
 @dataclass(eq=False)
@@ -331,7 +335,7 @@ def _diagnose(problem: GaitProblem, x, bounds, cost_scale: float, orbit, max_gro
     return found
 
 
-def design_gait(robot: str = "compass-gait", *, speed: float, step_length: float | None = None,
+def design_gait(robot: str | Path = "compass-gait", *, speed: float, step_length: float | None = None,
                 limits: Limits | None = None, degree: int = 5, slope: float = 0.0, c=None, starts: int = 3,
                 max_iter: int = 150, nodes: int = 32, seed: int = 0, progress: bool | None = None,
                 x0=None, objective: str = "torque") -> DesignResult:
@@ -339,8 +343,9 @@ def design_gait(robot: str = "compass-gait", *, speed: float, step_length: float
 
     Parameters
     ----------
-    robot : str
-        ``compass-gait`` or ``four-link-ctu`` (:data:`ROBOTS`).
+    robot : str or Path
+        A name of :data:`ROBOTS`, or a robot file (parts file, link table, URDF; relative to the working
+        directory): designed in the family its structure matches (:mod:`underwalk.design.robot`).
     speed : float
         Target average speed [m/s] (> 0).
     step_length : float, optional
@@ -531,7 +536,7 @@ def _rebuild(robot: str, speed: float, kw: dict, d: dict) -> DesignResult:
                         d["margins"], d["dense_margins"], d["solve_time_s"], d["iterations"], d["starts"])
 
 
-def design_sweep(robot: str, speeds, *, progress: bool | None = None, workers: int = 1, **kw) -> list[DesignResult]:
+def design_sweep(robot: str | Path, speeds, *, progress: bool | None = None, workers: int = 1, **kw) -> list[DesignResult]:
     """A gait library: :func:`design_gait` at each speed by continuation, from the middle speed outward.
 
     The middle speed is designed first (``starts`` starts); from it one chain goes up and one down,
@@ -540,7 +545,8 @@ def design_sweep(robot: str, speeds, *, progress: bool | None = None, workers: i
 
     Parameters
     ----------
-    robot : str
+    robot : str or Path
+        As :func:`design_gait`.
     speeds : sequence of float
         Target speeds [m/s] (1..200 of them).
     workers : int
@@ -553,7 +559,10 @@ def design_sweep(robot: str, speeds, *, progress: bool | None = None, workers: i
     list of DesignResult, one per speed in the given order (infeasible ones with their blocking constraint).
     """
     from .. import _validate as V
+    from ..robots.custom import is_path
 
+    if isinstance(robot, Path) or is_path(str(robot)):
+        robot = str(Path(robot).expanduser().resolve())    # the worker processes see the same file
     speeds = [float(v) for v in speeds]
     if not 1 <= len(speeds) <= 200:
         raise ParameterError(f"{len(speeds)} speeds: give 1..200")

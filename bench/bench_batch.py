@@ -82,10 +82,10 @@ def main() -> None:
            "batch_steps_per_s": batch, "batch_dop853_steps_per_s": batch8,
            "batch_vs_one_at_a_time": batch / base, "batch_dop853_vs_one_at_a_time": batch8 / base}
     if args.sweep:
-        from underwalk.cli.main import main as cli
-
         import contextlib
         import io
+
+        from underwalk.cli.main import main as cli
 
         with tempfile.TemporaryDirectory() as tmp:
             argv = ["sweep", "thesis-lagrange4", "--set", f"dq1=0.5:2.0:{1.5 / (args.points - 1)!r}",

@@ -32,13 +32,27 @@ The generated code allocates nothing, has no mutable globals and calls only
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import ParameterError, ShapeError
+from ._cgen import (
+    MAKEFILE,
+    c_array,
+    check_torque_limits,
+    codes_defines,
+    codes_table,
+    fill,
+    lit,
+    model_function,
+    number,
+    piecewise_function,
+    saturation_code,
+    vector,
+    write_folder,
+)
 
 __all__ = ["export_c", "CExport", "RETURN_CODES"]
 
@@ -56,7 +70,6 @@ RETURN_CODES = (
 )
 
 FILES = ("underwalk_controller.h", "underwalk_controller.c", "main.c", "Makefile", "README.md")
-_ALLOWED_CALLS = {"sin", "cos", "sqrt", "isfinite", "uw_mass_bias", "uw_constraints", "uw_control"}
 
 
 @dataclass(frozen=True)
@@ -101,31 +114,6 @@ class CExport:
 # --------------------------------------------------------------------------- validation
 
 
-def _number(v, what: str) -> float:
-    try:
-        x = float(v)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{what} = {v!r}: must be a number") from None
-    if not math.isfinite(x):
-        raise ParameterError(f"{what} = {x!r}: must be finite")
-    return x
-
-
-def _vector(v, size: int, what: str) -> tuple[float, ...]:
-    try:
-        a = np.asarray(v, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ShapeError(f"{what} = {v!r}: must be {size} numbers") from None
-    if a.ndim == 0:
-        a = np.full(size, float(a))
-    if a.shape != (size,):
-        raise ShapeError(f"{what} must have {size} entries, got shape {a.shape}")
-    for i, x in enumerate(a.tolist()):
-        if not math.isfinite(x):
-            raise ParameterError(f"{what}[{i}] = {x!r}: must be finite")
-    return tuple(float(x) for x in a)
-
-
 def _check_inputs(model, constraints, gains, phase, max_torque, margin, singular_tol):
     from ..constraints import ConstraintSet
     from ..model.dynamics import Model
@@ -150,8 +138,8 @@ def _check_inputs(model, constraints, gains, phase, max_torque, margin, singular
     if hasattr(gains, "resized"):
         gains = gains.resized(k)
         k1, k2 = gains.k1, gains.k2
-    k1 = _vector(k1, k, "gains.k1")
-    k2 = _vector(k2, k, "gains.k2")
+    k1 = vector(k1, k, "gains.k1")
+    k2 = vector(k2, k, "gains.k2")
     for name, arr in (("gains.k1", k1), ("gains.k2", k2)):
         for i, v in enumerate(arr):
             if v < 0:
@@ -165,164 +153,20 @@ def _check_inputs(model, constraints, gains, phase, max_torque, margin, singular
     if phase is None:
         c = tuple(1.0 if j == u else 0.0 for j in range(n))
     else:
-        c = _vector(phase, n, "phase")
+        c = vector(phase, n, "phase")
         if np.ndim(phase) == 0:
             raise ShapeError(f"phase = {phase!r}: must be a vector c of {n} numbers (theta = c . q)")
         if c[u] == 0.0:
             raise ParameterError(f"phase[{u}] = 0: the phase theta = c . q must depend on the unactuated"
                                  f" coordinate {model.coords.names[u]} (c_u != 0)")
-    if max_torque is None:
-        lim = None
-    else:
-        lim = _vector(max_torque, k, "max_torque")
-        for i, v in enumerate(lim):
-            if not v > 0:
-                raise ParameterError(f"max_torque[{i}] = {v!r} N m: must be > 0")
-    margin = _number(margin, "margin")
+    lim = check_torque_limits(max_torque, k)
+    margin = number(margin, "margin")
     if margin < 0:
         raise ParameterError(f"margin = {margin!r} rad: must be >= 0")
-    singular_tol = _number(singular_tol, "singular_tol")
+    singular_tol = number(singular_tol, "singular_tol")
     if not 0 <= singular_tol < 1:
         raise ParameterError(f"singular_tol = {singular_tol!r}: must be in [0, 1)")
     return k1, k2, c, lim, margin, singular_tol
-
-
-# --------------------------------------------------------------------------- printing
-
-
-def _lit(x: float) -> str:
-    """A double literal that reads back to exactly ``x`` (17 significant digits)."""
-    s = format(float(x), ".17g")
-    if not any(ch in s for ch in ".eEn"):
-        s += ".0"
-    return s
-
-
-def _printer():
-    from sympy.printing.c import C99CodePrinter
-
-    class _Printer(C99CodePrinter):
-        """C99 printer whose powers are products (no ``pow`` from libm)."""
-
-        def _print_Pow(self, expr):
-            base, ex = expr.as_base_exp()
-            if ex.is_Integer and int(ex) != 0:
-                e = int(ex)
-                b = self.parenthesize(base, 100)
-                prod = "*".join([b] * abs(e))
-                return f"({prod})" if e > 0 else f"(1.0/({prod}))"
-            if ex == 0.5 or (ex.is_Rational and ex.p == 1 and ex.q == 2):
-                return f"sqrt({self._print(base)})"
-            raise ParameterError(f"export: the model has a power {expr} that the C export cannot print"
-                                 " without pow()")
-
-    return _Printer()
-
-
-def _absolute_trig(exprs, sm):
-    """Rewrite sin/cos of sums of consecutive chain angles through the absolute link angles.
-
-    ``theta_{a+1} + ... + theta_b = phi_b - phi_a`` with ``phi_i`` the absolute
-    angle of link ``i`` (``phi_{-1} = 0``), then the angle-difference formulas.
-    Returns the new expressions and ``(name, expression)`` pairs for ``ph_i``,
-    ``s_i = sin(ph_i)``, ``c_i = cos(ph_i)``.
-    """
-    import sympy as sp
-
-    n = sm.n
-    inv = sm.coords.inverse
-    chain_of = {sm.q[inv[j]]: j for j in range(n)}
-    S = [sp.Symbol(f"s{i}") for i in range(n)]
-    Cs = [sp.Symbol(f"c{i}") for i in range(n)]
-    used: set[int] = set()
-
-    def split(arg):
-        idx = []
-        for t in sp.Add.make_args(arg):
-            if t not in chain_of:
-                return None
-            idx.append(chain_of[t])
-        idx.sort()
-        if idx != list(range(idx[0], idx[-1] + 1)):
-            return None
-        return idx[0] - 1, idx[-1]
-
-    reps = {}
-    for e in exprs:
-        for f in e.atoms(sp.sin, sp.cos):
-            if f in reps:
-                continue
-            ab = split(f.args[0])
-            if ab is None:
-                continue
-            a, b = ab
-            used.add(b)
-            if a < 0:
-                reps[f] = S[b] if isinstance(f, sp.sin) else Cs[b]
-            else:
-                used.add(a)
-                reps[f] = (S[b] * Cs[a] - Cs[b] * S[a]) if isinstance(f, sp.sin) else (Cs[b] * Cs[a] + S[b] * S[a])
-    new = [e.xreplace(reps) for e in exprs]
-    header = []
-    for i in sorted(used):
-        ph = sp.Symbol(f"ph{i}")
-        header.append((ph, sp.Add(*[sm.q[inv[j]] for j in range(i + 1)])))
-        header.append((S[i], sp.sin(ph)))
-        header.append((Cs[i], sp.cos(ph)))
-    return new, header
-
-
-def _model_function(model) -> tuple[str, str]:
-    """C source of ``uw_mass_bias`` and of the parameter array (D upper triangle + h, CSE)."""
-    import sympy as sp
-
-    sm = model.symbolic
-    n = sm.n
-    upper = [(i, j) for i in range(n) for j in range(i, n)]
-    exprs = [sm.D[i, j] for i, j in upper] + list(sm.bias)
-    exprs, header = _absolute_trig(exprs, sm)
-    names = {}
-    for i, s in enumerate(sm.q):
-        names[s] = sp.Symbol(f"q[{i}]")
-    for i, s in enumerate(sm.dq):
-        names[s] = sp.Symbol(f"dq[{i}]")
-    for i, s in enumerate(sm.params):
-        names[s] = sp.Symbol(f"uw_p[{i}]")
-    exprs = [e.xreplace(names) for e in exprs]
-    header = [(s, e.xreplace(names)) for s, e in header]
-    reps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("x"), optimizations="basic")
-    pr = _printer()
-    body = [f"    const double {s} = {pr.doprint(e)};" for s, e in header]
-    body += [f"    const double {s} = {pr.doprint(e)};" for s, e in reps]
-    for (i, j), e in zip(upper, reduced[: len(upper)]):
-        body.append(f"    D[{i}][{j}] = {pr.doprint(e)};")
-        if i != j:
-            body.append(f"    D[{j}][{i}] = D[{i}][{j}];")
-    for i, e in enumerate(reduced[len(upper):]):
-        body.append(f"    h[{i}] = {pr.doprint(e)};")
-    text = "\n".join(body)
-    calls = set(re.findall(r"\b([A-Za-z_]\w*)\s*\(", text))
-    if not calls <= _ALLOWED_CALLS:
-        raise ParameterError(f"export: the model code calls {sorted(calls - _ALLOWED_CALLS)}, outside sin/cos/sqrt")
-    func = ("/* D(q) and h = C(q, dq) dq + G(q) of the Euler-Lagrange model (thesis 3.53, 4.1), robot coordinates. */\n"
-            "static void uw_mass_bias(const double *q, const double *dq, double D[UW_N_Q][UW_N_Q], double h[UW_N_Q])\n"
-            "{\n" + text + "\n}\n")
-    vec = model.p
-    labels = ([f"l_{i + 1} [m]" for i in range(n)] + [f"m_{i + 1} [kg]" for i in range(n)]
-              + [f"c_{i + 1} [m]" for i in range(n)] + [f"I_{i + 1} [kg m^2]" for i in range(n)] + ["g [m/s^2]"])
-    if len(labels) != vec.size:
-        raise ParameterError(f"export: {model.name} has {vec.size} packed parameters, expected {len(labels)}")
-    rows = [f"    {_lit(v)}{',' if i + 1 < vec.size else ''}  /* {lab} */"
-            for i, (v, lab) in enumerate(zip(vec.tolist(), labels))]
-    params = (f"/* Model parameters (ChainParams.vector(): lengths, masses, centres of mass, inertias in chain order,"
-              f" gravity). */\nstatic const double uw_p[{vec.size}] = {{\n" + "\n".join(rows) + "\n};\n")
-    return func, params
-
-
-def _array(values, fmt=_lit) -> str:
-    if isinstance(values, np.ndarray) and values.ndim > 1:
-        return "{" + ", ".join(_array(v, fmt) for v in values) + "}"
-    return "{" + ", ".join(fmt(v) for v in np.asarray(values).tolist()) + "}"
 
 
 # --------------------------------------------------------------------------- templates
@@ -406,37 +250,7 @@ static const double uw_coefs[UW_K][UW_NB - 1][UW_ORDER] = @COEFS@;
 
 @PARAMS@
 @MODEL@
-/* Phi, Phi', Phi'' of every constraint at theta: binary search for the piece (the first piece
- * below the first break, the last above the last break), then one Horner pass. */
-static void uw_constraints(double theta, double phi[UW_K], double dphi[UW_K], double ddphi[UW_K])
-{
-    int i, j, lo, hi, mid;
-    double t, p, d, dd;
-    for (i = 0; i < UW_K; ++i) {
-        lo = 0;
-        hi = uw_nbreaks[i] - 2;
-        while (lo < hi) {              /* hi - lo at least halves: at most log2(UW_NB) passes */
-            mid = (lo + hi + 1) / 2;
-            if (uw_breaks[i][mid] <= theta) {
-                lo = mid;
-            } else {
-                hi = mid - 1;
-            }
-        }
-        t = theta - uw_breaks[i][lo];
-        p = uw_coefs[i][lo][UW_ORDER - 1];
-        d = 0.0;
-        dd = 0.0;
-        for (j = UW_ORDER - 2; j >= 0; --j) {
-            dd = dd * t + d;
-            d = d * t + p;
-            p = p * t + uw_coefs[i][lo][j];
-        }
-        phi[i] = p;
-        dphi[i] = d;
-        ddphi[i] = 2.0 * dd;
-    }
-}
+@PIECEWISE@
 
 int uw_control(const double *q, const double *dq, double *tau)
 {
@@ -552,25 +366,6 @@ int main(void)
 }
 """
 
-_MAKEFILE = """\
-# Generated by underwalk.export: builds the shared library and the stdin/stdout example.
-CC ?= cc
-CFLAGS ?= -std=c99 -O2 -Wall -Wextra -pedantic
-
-all: libunderwalk_controller.so uw_main
-
-libunderwalk_controller.so: underwalk_controller.c underwalk_controller.h
-\t$(CC) $(CFLAGS) -fPIC -shared -o $@ underwalk_controller.c -lm
-
-uw_main: main.c underwalk_controller.c underwalk_controller.h
-\t$(CC) $(CFLAGS) -o $@ main.c underwalk_controller.c -lm
-
-clean:
-\trm -f libunderwalk_controller.so uw_main
-
-.PHONY: all clean
-"""
-
 _README = """\
 # Exported controller: @TITLE@
 
@@ -681,28 +476,19 @@ def export_c(model, constraints, gains, out_dir, *, phase=None, max_torque=None,
     tlo, thi = lo - margin, hi + margin
     title = title or f"{model.name}, {constraints.name or 'constraints'}"
     theta_txt = _theta_text(c, names)
-    func, params = _model_function(model)
+    func, params = model_function(model)
 
-    codes = "\n".join(f"#define {nm} {val if val >= 0 else f'({val})'}  /* {text} */" for nm, val, text in RETURN_CODES)
+    codes = codes_defines(RETURN_CODES)
     range_lines = []
     if math.isfinite(tlo):
-        range_lines.append(f"theta < {_lit(tlo)}")
+        range_lines.append(f"theta < {lit(tlo)}")
     if math.isfinite(thi):
-        range_lines.append(f"theta > {_lit(thi)}")
+        range_lines.append(f"theta > {lit(thi)}")
     rng = ""
     if range_lines:
         rng = (f"    /* designed domain [{lo!r}, {hi!r}] rad, margin {margin!r} rad */\n"
                f"    if ({' || '.join(range_lines)}) {{\n        return UW_ERR_OUT_OF_RANGE;\n    }}")
-    if lim is None:
-        limits, satdecl, saturate = "", "", "    return UW_OK;"
-    else:
-        limits = f"/* Torque limits [N m] per actuated joint. */\nstatic const double uw_tau_max[UW_K] = {_array(lim)};\n"
-        satdecl = "    int saturated = 0;"
-        saturate = ("    for (a = 0; a < UW_K; ++a) {\n"
-                    "        if (tau[a] > uw_tau_max[a]) {\n            tau[a] = uw_tau_max[a];\n            saturated = 1;\n"
-                    "        } else if (tau[a] < -uw_tau_max[a]) {\n            tau[a] = -uw_tau_max[a];\n"
-                    "            saturated = 1;\n        }\n    }\n"
-                    "    return saturated ? UW_SATURATED : UW_OK;")
+    limits, satdecl, saturate = saturation_code(lim)
     actuated = ", ".join(names[i] for i in idx)
     subs = {
         "@TITLE@": title, "@VERSION@": underwalk.__version__, "@ROBOT@": model.name,
@@ -710,40 +496,24 @@ def export_c(model, constraints, gains, out_dir, *, phase=None, max_torque=None,
         "@THETA@": theta_txt, "@LO@": repr(lo), "@HI@": repr(hi), "@MARGIN@": repr(margin),
         "@TLO@": repr(tlo), "@THI@": repr(thi),
         "@NQ@": str(n), "@NTAU@": str(k), "@U@": str(u), "@NB@": str(br.shape[1]), "@ORDER@": str(cf.shape[2]),
-        "@IDX@": "{" + ", ".join(map(str, idx)) + "}", "@C@": _array(np.array(c)), "@K1@": _array(np.array(k1)),
-        "@K2@": _array(np.array(k2)), "@LIMITS@": limits, "@NBR@": "{" + ", ".join(str(int(v)) for v in nbr) + "}",
-        "@BREAKS@": _array(br), "@COEFS@": _array(cf), "@PARAMS@": params, "@MODEL@": func,
-        "@SATDECL@": satdecl, "@RANGE@": rng, "@TOL@": _lit(singular_tol), "@TOLREPR@": repr(singular_tol),
+        "@IDX@": "{" + ", ".join(map(str, idx)) + "}", "@C@": c_array(np.array(c)), "@K1@": c_array(np.array(k1)),
+        "@K2@": c_array(np.array(k2)), "@LIMITS@": limits, "@NBR@": "{" + ", ".join(str(int(v)) for v in nbr) + "}",
+        "@BREAKS@": c_array(br), "@COEFS@": c_array(cf), "@PARAMS@": params, "@MODEL@": func,
+        "@SATDECL@": satdecl, "@RANGE@": rng, "@TOL@": lit(singular_tol), "@TOLREPR@": repr(singular_tol),
         "@K1LIST@": repr(list(k1)), "@K2LIST@": repr(list(k2)), "@SATURATE@": saturate,
         "@CODES@": codes, "@K@": str(k),
         "@RETURNS@": "UW_OK" if lim is None else "UW_OK, UW_SATURATED",
         "@SAT@": "none" if lim is None else "|tau_i| <= " + ", ".join(f"{v:g}" for v in lim) + " N m",
-        "@CODETABLE@": "\n".join(f"| `{nm}` | {val} | {text} |" for nm, val, text in RETURN_CODES),
+        "@CODETABLE@": codes_table(RETURN_CODES),
+        "@PIECEWISE@": piecewise_function("uw_constraints", "Phi, Phi', Phi'' of every constraint at theta"),
     }
     theta_mid = 0.5 * (lo + hi) if math.isfinite(lo + hi) else 0.0
     q_mid = np.array(constraints.posture(theta_mid), dtype=float)
     q_mid[u] = (theta_mid - sum(c[j] * q_mid[j] for j in range(n) if j != u)) / c[u]
     subs["@EXAMPLE@"] = " ".join(f"{v:.6g}" for v in np.r_[np.asarray(q_mid, dtype=float), np.zeros(n)])
 
-    def fill(text):
-        for key, val in subs.items():
-            text = text.replace(key, val)
-        left = re.findall(r"@[A-Z0-9]+@", text)
-        if left:
-            raise RuntimeError(f"export: unfilled template fields {left}")  # a bug in this module, not user input
-        return text
-
-    out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ParameterError(f"out_dir = {str(out)!r}: cannot create it ({exc.strerror})") from None
-    texts = {"underwalk_controller.h": fill(_HEADER), "underwalk_controller.c": fill(_SOURCE),
-             "main.c": fill(_MAIN), "Makefile": _MAKEFILE, "README.md": fill(_README)}
-    paths = []
-    for name in FILES:
-        p = out / name
-        p.write_text(texts[name])
-        paths.append(p)
-    return CExport(out, tuple(paths), n, k, names, idx, c, (float(lo), float(hi)), (float(tlo), float(thi)),
+    texts = {"underwalk_controller.h": fill(_HEADER, subs), "underwalk_controller.c": fill(_SOURCE, subs),
+             "main.c": fill(_MAIN, subs), "Makefile": MAKEFILE, "README.md": fill(_README, subs)}
+    out, paths = write_folder(out_dir, texts, FILES)
+    return CExport(out, paths, n, k, names, idx, c, (float(lo), float(hi)), (float(tlo), float(thi)),
                    singular_tol, lim)

@@ -1,4 +1,4 @@
-"""``underwalk design ROBOT --speed V ...``: a periodic gait by optimization, its gait file and figures."""
+"""``underwalk design ROBOT_OR_FILE --speed V ...``: a periodic gait by optimization, its gait file and figures."""
 
 from __future__ import annotations
 
@@ -14,14 +14,12 @@ def _design(args) -> int:
     from ..design import Limits, design_gait
     from ..design.figures import design_figures
     from ..design.gaitfile import write_gait
-    from ..design.solve import ROBOTS
     from ..errors import ConfigError
     from ..scenario import load_scenario
     from ..sim.io import prepare_out_dir, to_jsonable
     from ..walking import walker_from_scenario
 
-    if args.robot not in ROBOTS:
-        raise ConfigError(f"ROBOT = {args.robot!r}: the designer knows {', '.join(ROBOTS)}")
+    args.robot = _robot(args.robot)
     out = prepare_out_dir(args.out)
     lim = Limits()
     kw = {}
@@ -83,6 +81,28 @@ def _design(args) -> int:
         print(f"underwalk design: {res.message}", file=sys.stderr)
         return 1
     return 0 if math.isfinite(d["cost"]) else 1
+
+
+def _robot(robot: str) -> str:
+    """The ROBOT argument checked: a name of ``underwalk.design.ROBOTS`` or a robot file (relative to the working
+    directory), returned as the name or the file's absolute path; a ConfigError names the argument and the file."""
+    from pathlib import Path
+
+    from ..design.robot import ROBOTS, load_robot
+    from ..errors import ConfigError, UnderwalkError
+    from ..robots.custom import is_path
+
+    if robot in ROBOTS:
+        return robot
+    if not is_path(robot):
+        raise ConfigError(f"ROBOT = {robot!r}: the designer knows {', '.join(ROBOTS)}, or give a robot file (a parts"
+                          " file or a link table, .toml; a planar URDF, .urdf)")
+    path = Path(robot).expanduser().resolve()
+    try:
+        load_robot(path)              # the file is read and its structure checked before any output is written
+    except UnderwalkError as exc:
+        raise ConfigError(f"ROBOT = {robot!r}: {exc}") from None
+    return str(path)
 
 
 def _sweep(args, lim, out) -> int:
@@ -156,7 +176,10 @@ def register(sub) -> None:
                        " phase, impact invariant by construction, the periodic orbit from the 2-D hybrid zero dynamics,"
                        " J = (1/L) int |tau|^2 dt minimized by SLSQP under named constraints (docs/design.md). Writes"
                        " gait.toml (usable by 'underwalk walk' and 'underwalk gait') and figures.")
-    p.add_argument("robot", help="compass-gait, four-link-ctu, three-link-walker, rabbit or rabbit-hzd2003")
+    p.add_argument("robot", help="compass-gait, four-link-ctu, three-link-walker, rabbit, rabbit-hzd2003, or a robot"
+                   " file (parts file or link table .toml, planar .urdf; relative to the working directory) designed"
+                   " in the family its structure matches: 2-link chain, 4-link chain with knees, 3-link tree with a"
+                   " torso, 5-link tree with a torso")
     p.add_argument("--speed", type=float, default=None, help="target average speed [m/s]")
     p.add_argument("--sweep", default=None, metavar="speed=A:B:STEP",
                    help="a gait library over speeds (each warm-started from the previous): sweep.csv, sweep.png,"

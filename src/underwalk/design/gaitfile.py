@@ -3,7 +3,10 @@
 Layout (every table under ``[gait]``)::
 
     [gait]               format, robot, coordinates, phase (c, theta = c . q), degree, theta_plus,
-                         theta_minus [rad], slope [rad], status, message
+                         theta_minus [rad], slope [rad], status, message; for a robot file also
+                         robot_file (written as an absolute path; a relative one is taken from the
+                         gait file's directory), robot_fingerprint (underwalk.design.robot.fingerprint
+                         of the model designed for), robot_p (its parameter vector p), family
     [gait.bezier]        one list per actuated coordinate: alpha_0 .. alpha_M [rad], in
                          s = (theta - theta_plus) / (theta_minus - theta_plus)
     [gait.fixed_point]   q, dq (post-impact state of the periodic orbit, robot coordinates),
@@ -17,7 +20,11 @@ Layout (every table under ``[gait]``)::
 
 :func:`gait_to_scenario` turns the file into scenario tables (Bezier constraints in ``theta``
 with the phase weights, ``[initial]`` the fixed point), which
-:func:`underwalk.scenario.load_scenario` does for any file with a ``[gait]`` table.
+:func:`underwalk.scenario.load_scenario` does for any file with a ``[gait]`` table. A gait
+of a robot file is read only while the file still describes the robot it was designed for:
+the file's model is built and its fingerprint compared with ``robot_fingerprint`` (a changed
+length, mass, COM, inertia, gravity, tree or actuation is a ConfigError naming the file and
+the parameters that changed, never a silently wrong gait).
 """
 
 from __future__ import annotations
@@ -46,8 +53,14 @@ def gait_data(result, *, omega: float = 40.0, steps: int = 10) -> dict:
         tg["step_length"] = p.targets.step_length
     res = {k: v for k, v in result.summary().items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
     res = {k: float(v) if isinstance(v, float) else int(v) for k, v in res.items() if math.isfinite(v)}
+    head = {"format": FORMAT, "robot": p.spec.name}
+    if p.spec.source is not None:
+        from .robot import fingerprint
+
+        head.update({"robot_file": str(Path(p.spec.source).resolve()), "robot_fingerprint": fingerprint(p.model),
+                     "robot_p": [float(v) for v in p.model.p], "family": p.spec.family})
     return {"gait": {
-        "format": FORMAT, "robot": p.spec.name, "coordinates": p.spec.coordinates, "phase": [float(v) for v in p.c],
+        **head, "coordinates": p.spec.coordinates, "phase": [float(v) for v in p.c],
         "degree": p.M, "theta_plus": float(o.theta_plus), "theta_minus": float(o.theta_minus),
         "slope": float(p.targets.slope), "status": result.status, "message": result.message,
         "bezier": {names[j]: [float(v) for v in o.A[r]] for r, j in enumerate(p.act)},
@@ -77,6 +90,64 @@ def _table(d, key, src):
     return v
 
 
+def _p_names(n: int) -> list[str]:
+    """Names of the entries of a model's parameter vector ``p`` (``ChainParams.vector``: 4 n + 1 entries)."""
+    return ([f"length of link {i + 1}" for i in range(n)] + [f"mass of link {i + 1}" for i in range(n)]
+            + [f"COM of link {i + 1}" for i in range(n)] + [f"inertia of link {i + 1}" for i in range(n)] + ["gravity"])
+
+
+def _changes(old, new, n: int, most: int = 3) -> str:
+    """What differs between two parameter vectors, for the message (at most ``most`` entries named)."""
+    if old is None:
+        return ""
+    if len(old) != len(new):
+        return f"; the parameter vector had {len(old)} entries, now {len(new)}"
+    names = _p_names(n) if len(new) == 4 * n + 1 else [f"p[{i}]" for i in range(len(new))]
+    diff = [f"{names[i]} {a!r} -> {b!r}" for i, (a, b) in enumerate(zip(old, new)) if a != b]
+    if not diff:
+        return "; the same parameters: the tree, the actuation or the coordinates changed"
+    more = f" and {len(diff) - most} more" if len(diff) > most else ""
+    return "; " + ", ".join(diff[:most]) + more
+
+
+def _robot_file(g: dict, src: str) -> tuple[str, str, str]:
+    """``(name, coordinates, absolute path)`` of a gait's robot file, checked against its fingerprint."""
+    from ..robots.custom import resolve
+    from .robot import coordinates_of, fingerprint
+
+    ref = g.get("robot_file")
+    if not isinstance(ref, str) or not ref.strip():
+        raise ConfigError(f"{src}: gait.robot_file = {V.show(ref)}: the path of the robot file (a string)")
+    path = Path(ref).expanduser()
+    if not path.is_absolute():
+        path = Path(src).resolve().parent / path
+    want = g.get("robot_fingerprint")
+    if not isinstance(want, str):
+        raise ConfigError(f"{src}: gait.robot_fingerprint = {V.show(want)}: a gait of a robot file needs the"
+                          " fingerprint of the robot it was designed for (underwalk design writes it)")
+    coords = g.get("coordinates")
+    if coords not in ("chain", "thesis", "tree"):
+        raise ConfigError(f"{src}: gait.coordinates = {V.show(coords)}: 'chain', 'thesis' or 'tree'")
+    try:
+        model = resolve(str(path), None, coords)
+    except UnderwalkError as exc:
+        raise ConfigError(f"{src}: gait.robot_file = {str(path)!r}: {V.one_line(str(exc))}") from None
+    if coordinates_of(model) != coords:
+        raise ConfigError(f"{src}: gait.coordinates = {coords!r}, but {path} gives {coordinates_of(model)!r}"
+                          " coordinates")
+    have = fingerprint(model)
+    if have != want:
+        old = g.get("robot_p")
+        old = [float(v) for v in old] if isinstance(old, list) and all(isinstance(v, (int, float)) for v in old) \
+            else None
+        raise ConfigError(f"{src}: the robot file {path} changed since this gait was designed for it (fingerprint"
+                          f" {want[:19]}..., the file now {have[:19]}...{_changes(old, list(map(float, model.p)), model.n)}):"
+                          f" the gait would not fit the robot; design it again (underwalk design {path} ...) or restore"
+                          " the file")
+    name = g.get("robot")
+    return (name if isinstance(name, str) and name else path.stem), coords, str(path)
+
+
 def gait_to_scenario(data: dict, src: str = "<memory>") -> dict:
     """Scenario tables of a gait file's content ``data`` (checked; errors name ``src`` and the key).
 
@@ -96,10 +167,14 @@ def gait_to_scenario(data: dict, src: str = "<memory>") -> dict:
         fmt = g.get("format")
         if fmt != FORMAT:
             raise ConfigError(f"{src}: gait.format = {V.show(fmt)}: this underwalk reads {FORMAT!r}")
-        robot = V.choice(g.get("robot"), f"{src}: gait.robot", tuple(_ROBOTS))
-        coords = g.get("coordinates", _ROBOTS[robot])
-        if coords != _ROBOTS[robot]:
-            raise ConfigError(f"{src}: gait.coordinates = {V.show(coords)}: {robot} gaits use {_ROBOTS[robot]!r}")
+        if "robot_file" in g:
+            robot, coords, robot_ref = _robot_file(g, src)
+        else:
+            robot = V.choice(g.get("robot"), f"{src}: gait.robot", tuple(_ROBOTS))
+            coords = g.get("coordinates", _ROBOTS[robot])
+            if coords != _ROBOTS[robot]:
+                raise ConfigError(f"{src}: gait.coordinates = {V.show(coords)}: {robot} gaits use {_ROBOTS[robot]!r}")
+            robot_ref = robot
         th_p = V.number(g.get("theta_plus"), f"{src}: gait.theta_plus", unit="rad")
         th_m = V.number(g.get("theta_minus"), f"{src}: gait.theta_minus", unit="rad")
         if th_p == th_m:
@@ -142,7 +217,7 @@ def gait_to_scenario(data: dict, src: str = "<memory>") -> dict:
         ground["mu"] = mu
     return {
         "scenario": {"name": Path(src).stem, "description": f"designed gait ({g.get('status', '?')}) of {robot}",
-                     "robot": robot, "coordinates": coords, "method": "three-constraints"},
+                     "robot": robot_ref, "coordinates": coords, "method": "three-constraints"},
         "constraints": cons,
         "initial": {"q": [float(v) for v in q], "dq": [float(v) for v in dq]},
         "control": {"omega": omega, "zeta": 1.0},

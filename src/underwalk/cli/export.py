@@ -126,6 +126,8 @@ def _run_embedding(sc, args) -> int:
         default = inspect.signature(simulate_embedding).parameters["singular_tol"].default
         tol = float(sc.data.get("stop", {}).get("singular_tol", default))
     margin = 0.0 if args.time_margin is None else args.time_margin
+    if not (math.isfinite(margin) and margin >= 0):
+        raise ConfigError(f"--time-margin = {margin!r}: must be a finite number of seconds >= 0")
     ctl = _embedding_controller(sc)
     out = prepare_out_dir(args.out, "--out")
     exp = export_embedding_c(ctl, out, max_torque=lim, singular_tol=tol, time_margin=margin, title=sc.name)

@@ -220,6 +220,7 @@ def test_cli_designs_a_robot_file_relative_to_the_working_directory(files, heavy
     assert rc == 0
     d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert d["walk"]["status"] == "completed"
+    assert d["robot_file"] == str(tmp_path / "mine.toml") and d["family"] == "four-link-ctu"
     assert d["cost"] == heavy.orbit.cost                       # the same file content: the same design
     g = load_scenario(d["gait_file"]).data["scenario"]
     assert g["robot"] == str(tmp_path / "mine.toml")

@@ -19,7 +19,7 @@ def _design(args) -> int:
     from ..sim.io import prepare_out_dir, to_jsonable
     from ..walking import walker_from_scenario
 
-    args.robot = _robot(args.robot)
+    robot = _robot(args.robot)
     out = prepare_out_dir(args.out)
     lim = Limits()
     kw = {}
@@ -31,7 +31,7 @@ def _design(args) -> int:
                                lo_open=lo is not None, hi=1e6)
     lim = Limits(**{**vars(lim), **kw})
     if args.sweep is not None:
-        return _sweep(args, lim, out)
+        return _sweep(args, robot, lim, out)
     if args.speed is None:
         raise ConfigError("--speed is required (or --sweep speed=A:B:STEP)")
     V.number(args.speed, "--speed", lo=0.0, lo_open=True, hi=10.0, unit="m/s")
@@ -41,7 +41,7 @@ def _design(args) -> int:
     V.integer(args.starts, "--starts", lo=1, hi=20)
     V.integer(args.max_iter, "--max-iter", lo=1, hi=2000)
     V.integer(args.film_steps, "--film-steps", lo=0, hi=1000)
-    res = design_gait(args.robot, speed=args.speed, step_length=args.step_length, limits=lim, degree=args.degree,
+    res = design_gait(robot, speed=args.speed, step_length=args.step_length, limits=lim, degree=args.degree,
                       slope=args.slope, starts=args.starts, max_iter=args.max_iter,
                       progress=None if not args.quiet else False, objective=args.cost)
     files = []
@@ -57,16 +57,20 @@ def _design(args) -> int:
             d["walk"] = {"status": walk.status, "steps_completed": walk.steps_completed,
                          "steps_requested": walk.steps_requested}
         files += design_figures(res, out, walk=walk, animation=args.animation)
+    if res.problem.spec.source is not None:
+        d["robot_file"], d["family"] = res.problem.spec.source, res.problem.spec.family
     d["gait_file"] = str(gait_file) if res.feasible else None
     d["files"] = files
     d["starts"] = res.starts
     if args.json:
         keep = ("status", "message", "blocking", "objective", "cost", "cost_of_transport", "speed", "step_length",
                 "period", "margins", "solve_time_s",
-                "iterations", "gait_file", "map_slope", "peak_torque", "walk", "files")
+                "iterations", "gait_file", "map_slope", "peak_torque", "walk", "files", "robot", "robot_file", "family")
         print(json.dumps(to_jsonable({k: d[k] for k in keep if k in d})))
     else:
-        print(f"{args.robot}: {res.message}")
+        spec = res.problem.spec
+        label = args.robot if spec.source is None else f"{args.robot} ({spec.name}, designed as {spec.family})"
+        print(f"{label}: {res.message}")
         if res.feasible:
             print(f"  J = {d['cost']:.6g} N^2 m, speed {d['speed']:.4f} m/s, step {d['step_length']:.4f} m,"
                   f" period {d['period']:.4f} s, restricted-map slope {d['map_slope']:.4f},"
@@ -105,7 +109,7 @@ def _robot(robot: str) -> str:
     return str(path)
 
 
-def _sweep(args, lim, out) -> int:
+def _sweep(args, robot, lim, out) -> int:
     """``--sweep speed=A:B:STEP``: a gait library, sweep.csv, sweep.png and one gait file per feasible speed."""
     from ..design.gaitfile import write_gait
     from ..design.solve import design_sweep
@@ -119,7 +123,7 @@ def _sweep(args, lim, out) -> int:
     speeds = _values(rng, "--sweep speed")
     if min(speeds) <= 0:
         raise ConfigError(f"--sweep {args.sweep!r}: speeds must be > 0 m/s")
-    results = design_sweep(args.robot, speeds, step_length=args.step_length, limits=lim, degree=args.degree,
+    results = design_sweep(robot, speeds, step_length=args.step_length, limits=lim, degree=args.degree,
                            slope=args.slope, starts=args.starts, max_iter=args.max_iter,
                            progress=None if not args.quiet else False, objective=args.cost, workers=args.workers)
     cols = ["speed", "status", "cost", "step_length", "period", "map_slope", "peak_torque", "solve_time_s",

@@ -103,7 +103,7 @@ def _changes(old, new, n: int, most: int = 3) -> str:
     if len(old) != len(new):
         return f"; the parameter vector had {len(old)} entries, now {len(new)}"
     names = _p_names(n) if len(new) == 4 * n + 1 else [f"p[{i}]" for i in range(len(new))]
-    diff = [f"{names[i]} {a!r} -> {b!r}" for i, (a, b) in enumerate(zip(old, new)) if a != b]
+    diff = [f"{names[i]} {a:.10g} -> {b:.10g}" for i, (a, b) in enumerate(zip(old, new)) if a != b]
     if not diff:
         return "; the same parameters: the tree, the actuation or the coordinates changed"
     more = f" and {len(diff) - most} more" if len(diff) > most else ""

@@ -509,7 +509,7 @@ The Acrobot-embedding controller (thesis 4.1.2, 4.14-4.23; `underwalk.embedding`
 * Reference: pseudo-passive step, T = @T@ s, defined on [0, @TV@] s
 * Feedback: time-varying LQR gain K(t), @NG@-point table on [@TG0@, @TG1@] s
   (linear interpolation, held outside); knee PD kp = @KP@, kd = @KD@
-* Accepted: t in [@TMIN@, @TMAX@] s (time margin @TMARGIN@ s), q2 in [@Q2LO@, @Q2HI@] rad
+* Accepted: t in [@TMINR@, @TMAXR@] s (time margin @TMARGIN@ s), q2 in [@Q2LOR@, @Q2HIR@] rad
 * Singularity test: abs(det beta) < @TOLREPR@ N m/rad
 * Saturation: @SAT@
 
@@ -610,12 +610,14 @@ def export_embedding_c(controller, out_dir, *, max_torque=None, singular_tol: fl
     func, params = model_function(model)
     limits, satdecl, saturate = saturation_code(lim, "UW_N_TAU")
     knees = getattr(getattr(getattr(controller, "coords", None), "knees", None), "description", "") or "(unnamed)"
-    title = title or f"{model.name}, Acrobot embedding"
+    title = (title or f"{model.name}, Acrobot embedding").replace("*/", "* /")     # both go into C comments
+    knees = knees.replace("*/", "* /")
     subs = {
         "@TITLE@": title, "@VERSION@": underwalk.__version__, "@ROBOT@": model.name, "@KNEES@": knees,
         "@COORDS@": ", ".join(names), "@ACTUATED@": ", ".join(names[i] for i in idx),
         "@T@": repr(T), "@TV@": repr(tv), "@NQ@": str(n), "@NTAU@": str(len(idx)),
         "@TMIN@": lit(tmin), "@TMAX@": lit(tmax), "@Q2LO@": lit(lo), "@Q2HI@": lit(hi), "@TMARGIN@": repr(time_margin),
+        "@TMINR@": repr(tmin), "@TMAXR@": repr(tmax), "@Q2LOR@": repr(lo), "@Q2HIR@": repr(hi),
         "@CODES@": codes_defines(EMBEDDING_RETURN_CODES), "@CODETABLE@": codes_table(EMBEDDING_RETURN_CODES),
         "@RETURNS@": "UW_OK" if lim is None else "UW_OK, UW_SATURATED",
         "@NB@": str(br.shape[1]), "@ORDER@": str(cf.shape[2]), "@NF@": str(chebf.size), "@NX1@": str(cx1.size),

@@ -188,6 +188,20 @@ def test_ctu_link_table_in_tree_coordinates_designs_like_the_ctu(files, ctu):
     assert setup.run(2).status == "completed"
 
 
+@pytest.mark.parametrize("name, order, kw", [
+    ("compass-gait", [0, 1], dict(speed=0.3)),
+    # the torso listed before the swing leg: q2 torso, q3 swing leg
+    ("three-link-walker", [0, 2, 1], dict(speed=0.5, step_length=0.4)),
+])
+def test_straight_legged_link_tables_design_like_their_family(name, order, kw, tmp_path):
+    path = tmp_path / "robot.toml"
+    path.write_text(_link_table(robots.get(name), order))
+    ref = design_gait(name, starts=1, progress=False, **kw)
+    r = design_gait(path, starts=1, progress=False, **kw)
+    assert r.problem.spec.family == name and r.problem.spec.coordinates == "tree"
+    _permuted_design(r, ref)
+
+
 def test_structures_the_designer_does_not_handle_are_named(tmp_path):
     def links(n, change=None):
         s = '[robot]\nname = "x"\ngravity = 9.81\n'

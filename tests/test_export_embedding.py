@@ -460,3 +460,28 @@ def test_cli_export_embedding(tmp_path, capsys):
     assert main(["export", "thesis-lagrange4", "--out", str(tmp_path / "y"), "--time-margin", "0.1"]) == 2
     assert "applies only to an embedding scenario" in capsys.readouterr().err
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+
+
+def test_cli_builds_the_scenarios_controller(tmp_path, capsys):
+    """The exporter builds the controller from [embedding] as the scenario's own run does: with
+    build_controller's cache, both calls return the same object; the knee gains reach the C."""
+    from pathlib import Path
+
+    from underwalk.cli.export import _embedding_controller
+    from underwalk.cli.main import main
+    from underwalk.scenario import load_scenario
+
+    base = Path(load_scenario("thesis-embedding").source)
+    text = base.read_text() + "\n[embedding]\nknee_omega = 30.0\nw_scale = 80.0\n"
+    path = tmp_path / "embedding-30.toml"
+    path.write_text(text)
+    sc = load_scenario(str(path))
+    res = sc.prepare()()
+    ctl = _embedding_controller(sc)
+    assert res.controller is ctl                          # the same build arguments, so the cached object
+    assert (ctl.knee_gains.kp, ctl.knee_gains.kd) == (900.0, 60.0)
+    out = tmp_path / "c"
+    assert main(["export", str(path), "--out", str(out)]) == 0
+    capsys.readouterr()
+    src = (out / "underwalk_controller.c").read_text()
+    assert "static const double uw_kp = 900.0;" in src and "static const double uw_kd = 60.0;" in src

@@ -541,8 +541,8 @@ def test_cli_export(tmp_path, capsys):
     assert sorted(p.name for p in out.iterdir()) == sorted(["underwalk_controller.h", "underwalk_controller.c",
                                                             "main.c", "Makefile", "README.md"])
     assert "static const double uw_tau_max[UW_K] = {5.0, 5.0, 5.0};" in (out / "underwalk_controller.c").read_text()
-    assert main(["export", "thesis-embedding", "--out", str(tmp_path / "e")]) == 2
-    assert "Acrobot-embedding controller has no C export" in capsys.readouterr().err
+    assert main(["export", "thesis-embedding", "--out", str(tmp_path / "e")]) == 0
+    assert "uw_control_t(t, q[4], dq[4], tau[3])" in capsys.readouterr().out
     assert main(["export", "compass-gait", "--out", str(tmp_path / "g")]) == 2
     assert "'passive' has no virtual-constraint controller" in capsys.readouterr().err
     assert main(["export", "thesis-acrobot", "--out", str(tmp_path / "p"), "--phase", "1,0.5"]) == 2

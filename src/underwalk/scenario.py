@@ -567,17 +567,12 @@ class Scenario:
                               f" {max_velocity:g} rad/s: the run would end at once as diverged")
         return q0, dq0
 
-    def _prepare_embedding(self, dq1, gain, t_max, stop_overrides, label, **kwargs):
-        from .embedding import build_controller, run_embedding
+    def embedding_controller(self):
+        """The Acrobot-embedding controller of ``[embedding]`` (method = "embedding"), as ``simulate`` and
+        ``export`` build it."""
+        from .embedding import build_controller
 
-        d = self.data
-        if gain is not None:
-            raise ConfigError(f"{self.source}: a gain does not apply to the embedding method"
-                              " (its feedback is a time-varying LQR; see [embedding] knee_omega, w_scale)")
-        if stop_overrides:
-            raise ConfigError(f"{self.source}: the embedding method always stops at the foot strike")
-        run = self._overrides(dq1, None, t_max, kwargs)
-        emb = dict(d.get("embedding", {}))
+        emb = dict(self.data.get("embedding", {}))
         build = {k: float(emb[k]) for k in ("knee_omega", "knee_zeta", "w_scale") if k in emb}
         if "scales" in emb:
             build["scales"] = tuple(float(v) for v in emb["scales"])
@@ -586,9 +581,21 @@ class Scenario:
         if "reference_T" in emb:
             build["reference"] = {"T": float(emb["reference_T"])}
         try:
-            ctl = build_controller(**build)
+            return build_controller(**build)
         except UnderwalkError as exc:
             raise ConfigError(f"{self.source}: [embedding]: {exc}") from None
+
+    def _prepare_embedding(self, dq1, gain, t_max, stop_overrides, label, **kwargs):
+        from .embedding import run_embedding
+
+        d = self.data
+        if gain is not None:
+            raise ConfigError(f"{self.source}: a gain does not apply to the embedding method"
+                              " (its feedback is a time-varying LQR; see [embedding] knee_omega, w_scale)")
+        if stop_overrides:
+            raise ConfigError(f"{self.source}: the embedding method always stops at the foot strike")
+        run = self._overrides(dq1, None, t_max, kwargs)
+        ctl = self.embedding_controller()
         ini = d.get("initial", {})
         q0 = np.array(ini.get("q", ctl.reference.q_start), dtype=float)
         dq0 = np.array(ini.get("dq", ctl.reference.dq_start), dtype=float)

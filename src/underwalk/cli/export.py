@@ -88,21 +88,7 @@ def _run(args) -> int:
 
 def _embedding_controller(sc):
     """The scenario's Acrobot-embedding controller, built from ``[embedding]`` as ``underwalk simulate`` builds it."""
-    from ..embedding import build_controller
-    from ..errors import UnderwalkError
-
-    emb = dict(sc.data.get("embedding", {}))
-    build = {k: float(emb[k]) for k in ("knee_omega", "knee_zeta", "w_scale") if k in emb}
-    if "scales" in emb:
-        build["scales"] = tuple(float(v) for v in emb["scales"])
-    if "knee_degree" in emb:
-        build["knee_degree"] = int(emb["knee_degree"])
-    if "reference_T" in emb:
-        build["reference"] = {"T": float(emb["reference_T"])}
-    try:
-        return build_controller(**build)
-    except UnderwalkError as exc:
-        raise ConfigError(f"{sc.source}: [embedding]: {exc}") from None
+    return sc.embedding_controller()
 
 
 def _run_embedding(sc, args) -> int:

@@ -144,3 +144,35 @@ def test_sweep_json_reports_rate_and_counts(tmp_path, capsys):
     assert s["runs"] == 4 and s["computed"] == 4 and s["counts"] == {"foot_strike": 4}
     assert s["steps_per_second"] == pytest.approx(4 / s["wall_time_s"])
     assert Path(s["db"]) == tmp_path / "study.sqlite"
+
+
+def test_trajectories_are_stored_beside_the_database_and_equal_the_single_run(tmp_path, capsys):
+    import json
+
+    assert main(["sweep", "thesis-lagrange4", "--dq1", "1,1.5", "--t-max", "0.05", "--out", str(tmp_path),
+                 "--trajectories", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["computed"] == 2
+    sc = load_scenario("thesis-lagrange4")
+    with StudyDB(tmp_path / "study.sqlite", create=False) as db:
+        rows = db.rows()
+        assert len(rows) == 2 and all(r["trajectory"] for r in rows)
+        for r in rows:
+            tr = db.load_trajectory(r["key"])
+            single = sc.run(dq1=r["inputs"]["dq1"], t_max=0.05)
+            assert np.array_equal(tr["t"], single.t) and np.array_equal(tr["q"], single.q)
+            assert np.array_equal(tr["tau"], single.tau)
+    # a rerun reuses the runs and their trajectories
+    assert main(["sweep", "thesis-lagrange4", "--dq1", "1,1.5", "--t-max", "0.05", "--out", str(tmp_path),
+                 "--trajectories", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["reused"] == 2
+
+
+def test_sweep_flag_conflicts_are_one_message(tmp_path, capsys):
+    argv = ["sweep", "thesis-lagrange4", "--dq1", "1", "--out", str(tmp_path / "o")]
+    assert main([*argv, "--scheduler", "tcp://127.0.0.1:1", "--workers", "2"]) == 2
+    assert "--scheduler and --workers cannot be given together" in capsys.readouterr().err
+    assert main([*argv, "--samples", "5"]) == 2
+    assert "--samples = 5 is for --sample random or lhs" in capsys.readouterr().err
+    assert main([*argv, "--chunk", "0"]) == 2
+    assert "--chunk = 0: must be a whole number >= 1" in capsys.readouterr().err
+    assert not (tmp_path / "o" / "study.sqlite").exists()          # nothing written for a refused command

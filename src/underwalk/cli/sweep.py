@@ -67,6 +67,8 @@ def _run(args) -> int:
     specs = _specs(args)
     if args.samples is not None and args.sample == "grid":
         raise UnderwalkError(f"--samples = {args.samples} is for --sample random or lhs (a grid has every combination)")
+    if args.chunk is not None and args.chunk < 1:
+        raise UnderwalkError(f"--chunk = {args.chunk}: must be a whole number >= 1")
     if args.scheduler is not None and args.workers is not None:
         raise UnderwalkError("--scheduler and --workers cannot be given together: --scheduler uses a running"
                              " cluster, --workers starts a local one")
@@ -89,7 +91,7 @@ def _run(args) -> int:
             known = {i.get("name") for i in meta.get("inputs", [])}
             db.set_meta(inputs=list(meta.get("inputs", [])) + [i for i in inputs if i.get("name") not in known])
         try:
-            report = run_study(sc, points, db, fresh=args.fresh, chunk=args.chunk or DEFAULT_CHUNK,
+            report = run_study(sc, points, db, fresh=args.fresh, chunk=DEFAULT_CHUNK if args.chunk is None else args.chunk,
                                scheduler=args.scheduler, workers=args.workers, log=print if not args.json else _quiet,
                                plan=plan)
         except UnderwalkError as exc:

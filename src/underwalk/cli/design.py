@@ -20,6 +20,7 @@ def _design(args) -> int:
     from ..walking import walker_from_scenario
 
     robot = _robot(args.robot)
+    motor = _motor(args)              # checked before any output is written
     out = prepare_out_dir(args.out)
     lim = Limits()
     kw = {}
@@ -31,7 +32,7 @@ def _design(args) -> int:
                                lo_open=lo is not None, hi=1e6)
     lim = Limits(**{**vars(lim), **kw})
     if args.sweep is not None:
-        return _sweep(args, robot, lim, out)
+        return _sweep(args, robot, lim, out, motor)
     if args.speed is None:
         raise ConfigError("--speed is required (or --sweep speed=A:B:STEP)")
     V.number(args.speed, "--speed", lo=0.0, lo_open=True, hi=10.0, unit="m/s")
@@ -43,7 +44,7 @@ def _design(args) -> int:
     V.integer(args.film_steps, "--film-steps", lo=0, hi=1000)
     res = design_gait(robot, speed=args.speed, step_length=args.step_length, limits=lim, degree=args.degree,
                       slope=args.slope, starts=args.starts, max_iter=args.max_iter,
-                      progress=None if not args.quiet else False, objective=args.cost)
+                      progress=None if not args.quiet else False, objective=args.cost, motor=motor)
     files = []
     gait_file = out / "gait.toml"
     d = res.summary()
@@ -63,7 +64,8 @@ def _design(args) -> int:
     d["files"] = files
     d["starts"] = res.starts
     if args.json:
-        keep = ("status", "message", "blocking", "objective", "cost", "cost_of_transport", "speed", "step_length",
+        keep = ("status", "message", "blocking", "objective", "cost", "cost_of_transport", "electrical_cost", "motor",
+                "speed", "step_length",
                 "period", "margins", "solve_time_s",
                 "iterations", "gait_file", "map_slope", "peak_torque", "walk", "files", "robot", "robot_file", "family")
         print(json.dumps(to_jsonable({k: d[k] for k in keep if k in d})))
@@ -75,6 +77,8 @@ def _design(args) -> int:
             print(f"  J = {d['cost']:.6g} N^2 m, speed {d['speed']:.4f} m/s, step {d['step_length']:.4f} m,"
                   f" period {d['period']:.4f} s, restricted-map slope {d['map_slope']:.4f},"
                   f" peak torque {d['peak_torque']:.4g} N m")
+            el = f", electrical CoT {d['electrical_cost']:.6g}" if "electrical_cost" in d else ""
+            print(f"  mechanical CoT {d['cost_of_transport']:.6g}{el} (objective: {d['objective']})")
             tight = sorted(res.margins.items(), key=lambda kv: kv[1])[:4]
             print("  tightest constraints (scaled margin): " + ", ".join(f"{k} {v:.3g}" for k, v in tight))
             if "walk" in d:
@@ -85,6 +89,47 @@ def _design(args) -> int:
         print(f"underwalk design: {res.message}", file=sys.stderr)
         return 1
     return 0 if math.isfinite(d["cost"]) else 1
+
+
+_MOTOR_FLAGS = (("motor_resistance", "resistance", "--motor-resistance"), ("gear_ratio", "gear_ratio", "--gear-ratio"),
+                ("torque_constant", "torque_constant", "--torque-constant"))
+
+
+def _motor(args):
+    """The ``Motor`` of ``--motor-resistance``, ``--gear-ratio``, ``--torque-constant`` (``--regeneration``), or None.
+
+    Each flag is one number or comma-separated numbers, one per actuated joint. ``--cost electrical`` needs all
+    three; giving some of them without the others is a ConfigError naming the missing flags.
+    """
+    from ..design.problem import Motor
+    from ..errors import ConfigError, ParameterError
+
+    given = {key: getattr(args, attr) for attr, key, _ in _MOTOR_FLAGS if getattr(args, attr) is not None}
+    missing = [flag for attr, key, flag in _MOTOR_FLAGS if getattr(args, attr) is None]
+    if not given:
+        if args.cost == "electrical":
+            raise ConfigError("--cost electrical needs the motor model: --motor-resistance R [ohm], --gear-ratio G,"
+                              " --torque-constant KT [N m / A] (each one value or one per actuated joint)")
+        if args.regeneration:
+            raise ConfigError("--regeneration needs the motor model: --motor-resistance, --gear-ratio,"
+                              " --torque-constant")
+        return None
+    if missing:
+        why = "--cost electrical needs" if args.cost == "electrical" else "the motor model needs"
+        raise ConfigError(f"{why} {', '.join(missing)} too (given: "
+                          f"{', '.join(flag for attr, _, flag in _MOTOR_FLAGS if getattr(args, attr) is not None)})")
+    vals = {}
+    for attr, key, flag in _MOTOR_FLAGS:
+        text = getattr(args, attr)
+        try:
+            vals[key] = tuple(float(t) for t in text.split(","))
+        except ValueError:
+            raise ConfigError(f"{flag} {text!r}: a number or comma-separated numbers (one per actuated joint)") from None
+    try:
+        return Motor(**vals, regeneration=bool(args.regeneration))
+    except ParameterError as exc:
+        flag = next(f for _, key, f in _MOTOR_FLAGS if f"motor {key}" in str(exc))
+        raise ConfigError(f"{flag} {getattr(args, flag[2:].replace('-', '_'))!r}: {exc}") from None
 
 
 def _robot(robot: str) -> str:
@@ -109,7 +154,7 @@ def _robot(robot: str) -> str:
     return str(path)
 
 
-def _sweep(args, robot, lim, out) -> int:
+def _sweep(args, robot, lim, out, motor=None) -> int:
     """``--sweep speed=A:B:STEP``: a gait library, sweep.csv, sweep.png and one gait file per feasible speed."""
     from ..design.gaitfile import write_gait
     from ..design.solve import design_sweep
@@ -125,7 +170,8 @@ def _sweep(args, robot, lim, out) -> int:
         raise ConfigError(f"--sweep {args.sweep!r}: speeds must be > 0 m/s")
     results = design_sweep(robot, speeds, step_length=args.step_length, limits=lim, degree=args.degree,
                            slope=args.slope, starts=args.starts, max_iter=args.max_iter,
-                           progress=None if not args.quiet else False, objective=args.cost, workers=args.workers)
+                           progress=None if not args.quiet else False, objective=args.cost, workers=args.workers,
+                           motor=motor)
     cols = ["speed", "status", "cost", "step_length", "period", "map_slope", "peak_torque", "solve_time_s",
             "iterations", "blocking", "gait_file"]
     rows, table = [",".join(cols)], []
@@ -193,8 +239,17 @@ def register(sub) -> None:
     p.add_argument("--mu", type=float, default=None, help="friction coefficient (default 0.8)")
     p.add_argument("--clearance", type=float, default=None, help="mid-swing foot clearance [m] (default 0.01)")
     p.add_argument("--knee-limit", type=float, default=None, help="knee hyperextension allowed [rad] (default 0)")
-    p.add_argument("--cost", choices=("torque", "cot"), default="torque",
-                   help="objective: torque (J = int |tau|^2 dt / L, N^2 m; default) or cot (mechanical cost of transport)")
+    p.add_argument("--cost", choices=("torque", "cot", "electrical"), default="torque",
+                   help="objective: torque (J = int |tau|^2 dt / L, N^2 m; default), cot (mechanical cost of transport)"
+                   " or electrical (electrical cost of transport of DC gear-motors: needs the three motor flags)")
+    p.add_argument("--motor-resistance", default=None, metavar="R",
+                   help="winding resistance [ohm], one value or comma-separated per actuated joint (motor model)")
+    p.add_argument("--gear-ratio", default=None, metavar="G", help="gear ratio (motor turns per joint turn), one value"
+                   " or one per actuated joint (motor model)")
+    p.add_argument("--torque-constant", default=None, metavar="KT", help="motor torque constant [N m / A], one value"
+                   " or one per actuated joint (motor model)")
+    p.add_argument("--regeneration", action="store_true", help="electrical cost: braking joints return energy to a"
+                   " shared supply (default: negative electrical power is lost in the drive)")
     p.add_argument("--degree", type=int, default=5, help="Bezier degree M (default 5)")
     p.add_argument("--slope", type=float, default=0.0, help="ground slope [rad] (default 0)")
     p.add_argument("--starts", type=int, default=3, help="optimizer starts (default 3)")

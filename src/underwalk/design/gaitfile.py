@@ -17,6 +17,8 @@ Layout (every table under ``[gait]``)::
     [gait.margins]       each constraint's smallest scaled value on the grid (>= 0 holds; equalities -|r|)
     [gait.dense_margins] the same on a 4x finer grid
     [gait.walk]          omega [rad/s] (poles of the output dynamics for walking it), steps
+    [gait.motor]         resistance [ohm], gear_ratio, torque_constant [N m / A] (lists), regeneration:
+                         the DC gear-motors of the electrical cost (only for a design with a motor)
 
 :func:`gait_to_scenario` turns the file into scenario tables (Bezier constraints in ``theta``
 with the phase weights, ``[initial]`` the fixed point), which
@@ -59,6 +61,11 @@ def gait_data(result, *, omega: float = 40.0, steps: int = 10) -> dict:
 
         head.update({"robot_file": str(Path(p.spec.source).resolve()), "robot_fingerprint": fingerprint(p.model),
                      "robot_p": [float(v) for v in p.model.p], "family": p.spec.family})
+    motor = {}
+    if getattr(p, "motor", None) is not None:
+        m = p.motor
+        motor = {"motor": {"resistance": list(m.resistance), "gear_ratio": list(m.gear_ratio),
+                           "torque_constant": list(m.torque_constant), "regeneration": m.regeneration}}
     return {"gait": {
         **head, "coordinates": p.spec.coordinates, "phase": [float(v) for v in p.c],
         "degree": p.M, "theta_plus": float(o.theta_plus), "theta_minus": float(o.theta_minus),
@@ -70,7 +77,7 @@ def gait_data(result, *, omega: float = 40.0, steps: int = 10) -> dict:
         "targets": tg, "limits": lim, "result": res,
         "margins": {k: float(v) for k, v in result.margins.items()},
         "dense_margins": {k: float(v) for k, v in result.dense_margins.items()},
-        "walk": {"omega": float(omega), "steps": int(steps)},
+        "walk": {"omega": float(omega), "steps": int(steps)}, **motor,
     }}
 
 

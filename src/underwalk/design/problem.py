@@ -36,7 +36,12 @@ Along the orbit ``dtheta = sqrt(2 z)``, ``ddtheta = -(beta dtheta^2 + gamma) / a
 from Newton on the centre of mass (:func:`~underwalk.model.contact.ground_reaction_along`),
 the step time ``T = int dtheta / dtheta_dot`` and the cost
 ``J = (1 / L) int |tau|^2 dt`` [N^2 m] (WGK 2003, eq. (73)); or (``objective="cot"``) the mechanical
-cost of transport ``int sum_a |tau_a dq_a| dt / (M g L)``, ``|P|`` smoothed as ``sqrt(P^2 + (0.01 W)^2)``.
+cost of transport ``int sum_a |tau_a dq_a| dt / (M g L)``, ``|P|`` smoothed as ``sqrt(P^2 + (0.01 W)^2)``;
+or (``objective="electrical"``, a :class:`Motor` per joint) the electrical cost of transport
+``int sum_a max(0, P_a) dt / (M g L)`` of DC gear-motors, ``P_a = tau_a omega_a + R_a (tau_a / (G_a k_t,a))^2``
+(the armature equation ``v = R i + k_e omega_m`` times ``i = tau / (G k_t)``, ``k_e = k_t`` in SI units, an
+ideal gearbox ``omega_m = G omega``), ``max(0, P)`` smoothed as ``(P + sqrt(P^2 + (0.01 W)^2)) / 2``
+(or the plain sum of ``P_a`` with ``Motor.regeneration``).
 
 All integrals in ``theta`` are Clenshaw-Curtis on ``N + 1`` Chebyshev points of
 ``s`` (cumulative integration by the Chebyshev interpolant; spectral accuracy for
@@ -55,7 +60,16 @@ from numpy.polynomial import chebyshev as npc
 
 from ..errors import ParameterError
 
-__all__ = ["Targets", "Limits", "RobotSpec", "GaitProblem", "Orbit", "chebyshev_nodes"]
+__all__ = ["Targets", "Limits", "Motor", "RobotSpec", "GaitProblem", "Orbit", "chebyshev_nodes", "OBJECTIVES",
+           "POWER_SMOOTHING"]
+
+#: the design objectives (``GaitProblem(objective=...)``, ``underwalk design --cost``)
+OBJECTIVES = ("torque", "cot", "electrical")
+
+#: [W] the smoothing power ``eps`` of ``|P| ~ sqrt(P^2 + eps^2)`` (cot) and ``max(0, P) ~ (P + sqrt(P^2 + eps^2)) / 2``
+#: (electrical): it keeps the cost differentiable where a joint's power changes sign; the smoothed value exceeds the
+#: exact one by at most ``eps`` (cot) or ``eps / 2`` (electrical) per joint at any instant
+POWER_SMOOTHING = 0.01
 
 
 @dataclass(frozen=True)
@@ -113,6 +127,90 @@ class Limits:
     min_phase_rate: float = 0.2
     min_decoupling: float = 0.1
     strike_distance: float = 0.05
+
+
+def _motor_values(value, what: str, *, positive: bool) -> tuple:
+    """``value`` (a number or a sequence of numbers) as a tuple of finite floats, ``> 0`` or ``>= 0``."""
+    items = list(value) if isinstance(value, (list, tuple, np.ndarray)) else [value]
+    if not items:
+        raise ParameterError(f"{what} = {value!r}: give one value or one per actuated joint")
+    out = []
+    for i, v in enumerate(items):
+        name = what if len(items) == 1 else f"{what}[{i}]"
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+            raise ParameterError(f"{name} = {v!r}: must be a number")
+        f = float(v)
+        if not math.isfinite(f) or (f <= 0.0 if positive else f < 0.0):
+            raise ParameterError(f"{name} = {f!r}: must be finite and {'> 0' if positive else '>= 0'}")
+        out.append(f)
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class Motor:
+    """DC gear-motors at the actuated joints, for the electrical cost (``objective="electrical"``).
+
+    Each field is one value (every joint) or one per actuated joint, in the order of
+    ``model.actuated_indices``; the values are checked and stored as tuples of floats.
+
+    Attributes
+    ----------
+    resistance : float or sequence of float
+        Winding (terminal) resistance ``R`` [ohm], >= 0 (0: an ideal motor, no copper losses).
+    gear_ratio : float or sequence of float
+        ``G`` (motor turns per joint turn), > 0.
+    torque_constant : float or sequence of float
+        ``k_t`` [N m / A] (= the back-EMF constant ``k_e`` [V s / rad] in SI units), > 0.
+    regeneration : bool
+        False (default): a joint whose electrical power is negative (braking) gives nothing back, the energy
+        is dissipated in the drive (``max(0, P_a)`` per joint). True: negative power returns to a shared supply
+        (``sum_a P_a``), so braking one joint pays for driving another.
+    """
+
+    resistance: tuple
+    gear_ratio: tuple
+    torque_constant: tuple
+    regeneration: bool = False
+
+    def __post_init__(self):
+        object.__setattr__(self, "resistance", _motor_values(self.resistance, "motor resistance", positive=False))
+        object.__setattr__(self, "gear_ratio", _motor_values(self.gear_ratio, "motor gear_ratio", positive=True))
+        object.__setattr__(self, "torque_constant", _motor_values(self.torque_constant, "motor torque_constant",
+                                                                  positive=True))
+        if not isinstance(self.regeneration, (bool, np.bool_)):
+            raise ParameterError(f"motor regeneration = {self.regeneration!r}: must be True or False")
+        object.__setattr__(self, "regeneration", bool(self.regeneration))
+
+    @classmethod
+    def of(cls, value) -> Motor | None:
+        """A Motor from a Motor, a mapping with the field names as keys, or None (no motor)."""
+        if value is None or isinstance(value, cls):
+            return value
+        if not isinstance(value, dict):
+            raise ParameterError(f"motor = {value!r}: a Motor or a dict with keys resistance, gear_ratio,"
+                                 " torque_constant (and optionally regeneration)")
+        fields = ("resistance", "gear_ratio", "torque_constant", "regeneration")
+        unknown = [k for k in value if k not in fields]
+        if unknown:
+            raise ParameterError(f"motor: unknown key {unknown[0]!r}; the keys are {', '.join(fields)}")
+        missing = [k for k in fields[:3] if k not in value]
+        if missing:
+            raise ParameterError(f"motor: {', '.join(missing)} missing; the motor model needs resistance [ohm],"
+                                 " gear_ratio and torque_constant [N m / A]")
+        return cls(**value)
+
+    def per_joint(self, k: int, joints=()) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(R, G, k_t)`` as (k,) arrays for ``k`` actuated joints (a single value is used for every joint)."""
+        out = []
+        for name, flag, v in (("resistance", "--motor-resistance", self.resistance),
+                              ("gear_ratio", "--gear-ratio", self.gear_ratio),
+                              ("torque_constant", "--torque-constant", self.torque_constant)):
+            if len(v) not in (1, k):
+                on = f" ({', '.join(joints)})" if joints else ""
+                raise ParameterError(f"motor {name} ({flag}) has {len(v)} values; the robot has {k} actuated"
+                                     f" joints{on}: give one value or {k}")
+            out.append(np.full(k, v[0]) if len(v) == 1 else np.array(v, dtype=float))
+        return out[0], out[1], out[2]
 
 
 @dataclass(frozen=True)
@@ -232,6 +330,7 @@ class Orbit:
     equalities: dict
     cot: float = math.nan
     objective: float = math.nan
+    electrical: float = math.nan
 
 
 class GaitProblem:
@@ -250,10 +349,14 @@ class GaitProblem:
         Phase weights (default ``spec.c``).
     nodes : int
         Chebyshev intervals ``N`` of the grid (8..2000).
+    objective : str
+        ``torque`` (J), ``cot`` (mechanical cost of transport) or ``electrical`` (needs ``motor``).
+    motor : Motor or dict, optional
+        DC gear-motors of the actuated joints; with it :attr:`Orbit.electrical` is computed whatever the objective.
     """
 
     def __init__(self, model, spec: RobotSpec, targets: Targets, limits: Limits, degree: int = 5, c=None,
-                 nodes: int = 32, objective: str = "torque"):
+                 nodes: int = 32, objective: str = "torque", motor: Motor | dict | None = None):
         if isinstance(degree, bool) or not isinstance(degree, int) or not 3 <= degree <= 12:
             raise ParameterError(f"degree = {degree!r}: an int in 3..12 (--degree)")
         if isinstance(nodes, bool) or not isinstance(nodes, int) or not 8 <= nodes <= 2000:
@@ -277,10 +380,17 @@ class GaitProblem:
         p = model.p
         self.weight = float(np.sum(p[n:2 * n]) * p[4 * n])
         self.nx = self.k * (degree - 1) + 1
-        if objective not in ("torque", "cot"):
-            raise ParameterError(f"objective = {objective!r}: 'torque' (J = int |tau|^2 dt / L) or 'cot'"
-                                 " (mechanical cost of transport)")
+        if objective not in OBJECTIVES:
+            raise ParameterError(f"objective = {objective!r}: 'torque' (J = int |tau|^2 dt / L), 'cot'"
+                                 " (mechanical cost of transport) or 'electrical' (electrical cost of transport)")
         self.objective = objective
+        self.motor = Motor.of(motor)
+        if objective == "electrical" and self.motor is None:
+            raise ParameterError("objective = 'electrical' needs a motor: motor=Motor(resistance=R, gear_ratio=G,"
+                                 " torque_constant=KT) (CLI: --motor-resistance, --gear-ratio, --torque-constant)")
+        self.B = np.asarray(model.input_matrix(), dtype=float)
+        self._motor = None if self.motor is None else \
+            self.motor.per_joint(self.k, tuple(model.coords.names[j] for j in self.act))
 
     # ------------------------------------------------------------------ parameterization
 
@@ -392,6 +502,7 @@ class GaitProblem:
         power = tau * dq[act]
         cot = float(w @ (np.sum(np.sqrt(power ** 2 + 1e-4), axis=0) * dtds)) / (self.weight * L) if L > 0 \
             else math.inf
+        elec = self.electrical_cost(tau, dq, dtds, w, L) if self._motor is not None else math.nan
         rate_m = dth[-1]
         imp = res.impulse * rate_m                 # impulse and lift-off scale with the pre-impact rate
         lift = res.lift_off_velocity_ground * rate_m
@@ -435,7 +546,33 @@ class GaitProblem:
             eqs["step_length"] = np.array([(L - tg.step_length) / 0.05])
         return Orbit(A, th_p, th_m, delta, float(dz2), float(zeta_star), s, theta, q, dq, ddq, dth, alpha, V, tau,
                      force, foot, height, imp, lift, q_p, dq_p * rate_m, L, T, speed, cost, ok, cons, eqs,
-                     cot, cost if self.objective == "torque" else cot)
+                     cot, {"torque": cost, "cot": cot, "electrical": elec}[self.objective], elec)
+
+    def electrical_power(self, tau, dq, *, smooth: bool = True) -> np.ndarray:
+        """Electrical power drawn by each joint's motor [W], (k, npts), with this problem's :class:`Motor`.
+
+        ``P_a = tau_a omega_a + R_a (tau_a / (G_a k_t,a))^2``, ``omega = B^T dq`` (the joint rate conjugate to
+        ``tau``). Without regeneration the drawn power is ``max(0, P_a)``, smoothed (``smooth``) as
+        ``(P + sqrt(P^2 + eps^2)) / 2`` with ``eps = POWER_SMOOTHING`` W; with regeneration ``P_a`` itself.
+        """
+        if self._motor is None:
+            raise ParameterError("no motor: GaitProblem(..., motor=Motor(...)) for the electrical power")
+        R, G, kt = self._motor
+        tau = np.asarray(tau, dtype=float)
+        omega = self.B.T @ np.asarray(dq, dtype=float)
+        cur = tau / (G * kt)[:, None]                                  # motor current [A]
+        P = tau * omega + R[:, None] * cur ** 2
+        if self.motor.regeneration:
+            return P
+        if smooth:
+            return 0.5 * (P + np.sqrt(P ** 2 + POWER_SMOOTHING ** 2))
+        return np.maximum(P, 0.0)
+
+    def electrical_cost(self, tau, dq, dtds, w, L: float) -> float:
+        """``int sum_a P_a dt / (M g L)`` (:meth:`electrical_power`, smoothed) by the quadrature weights ``w``."""
+        if not L > 0:
+            return math.inf
+        return float(w @ (np.sum(self.electrical_power(tau, dq), axis=0) * dtds)) / (self.weight * L)
 
     def dense(self, nodes: int) -> tuple:
         """Bases for :meth:`orbit` on a finer Chebyshev grid (``orbit(x, problem.dense(257))``)."""

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ParameterError
-from .problem import GaitProblem, Limits, Targets
+from .problem import GaitProblem, Limits, Motor, Targets
 from .robot import ROBOTS, load_robot
 
 __all__ = ["DesignResult", "design_gait", "design_sweep", "robot_spec", "ROBOTS", "FEAS_TOL"]
@@ -210,11 +210,21 @@ class DesignResult:
         o = self.orbit
         return {"status": self.status, "message": self.message, "blocking": self.blocking,
                 "robot": self.problem.spec.name, "objective": self.problem.objective, "cost": float(o.cost),
-                "cost_of_transport": float(o.cot), "speed": float(o.speed),
+                "cost_of_transport": float(o.cot), **self._electrical(), "speed": float(o.speed),
                 "step_length": float(o.step_length), "period": float(o.period), "map_slope": float(o.delta_zero2),
                 "peak_torque": float(np.max(np.abs(o.tau))), "margins": {k: float(v) for k, v in self.margins.items()},
                 "dense_margins": {k: float(v) for k, v in self.dense_margins.items()},
                 "solve_time_s": self.solve_time_s, "iterations": self.iterations}
+
+
+    def _electrical(self) -> dict:
+        """``electrical_cost`` and the motor constants, when the problem has a motor (else empty)."""
+        m = self.problem.motor
+        if m is None:
+            return {}
+        return {"electrical_cost": float(self.orbit.electrical),
+                "motor": {"resistance": list(m.resistance), "gear_ratio": list(m.gear_ratio),
+                          "torque_constant": list(m.torque_constant), "regeneration": m.regeneration}}
 
 
 def _margins(orbit) -> dict:
@@ -338,7 +348,7 @@ def _diagnose(problem: GaitProblem, x, bounds, cost_scale: float, orbit, max_gro
 def design_gait(robot: str | Path = "compass-gait", *, speed: float, step_length: float | None = None,
                 limits: Limits | None = None, degree: int = 5, slope: float = 0.0, c=None, starts: int = 3,
                 max_iter: int = 150, nodes: int = 32, seed: int = 0, progress: bool | None = None,
-                x0=None, objective: str = "torque") -> DesignResult:
+                x0=None, objective: str = "torque", motor: Motor | dict | None = None) -> DesignResult:
     """Design a periodic gait: minimize ``J = (1/L) int |tau|^2 dt`` over impact-invariant Bezier constraints.
 
     Parameters
@@ -372,7 +382,13 @@ def design_gait(robot: str | Path = "compass-gait", *, speed: float, step_length
     x0 : array_like, optional
         A start of your own (a previous design's ``x``); replaces the reference start.
     objective : str
-        ``torque`` (default: ``J = (1/L) int |tau|^2 dt`` [N^2 m]) or ``cot`` (mechanical cost of transport).
+        ``torque`` (default: ``J = (1/L) int |tau|^2 dt`` [N^2 m]), ``cot`` (mechanical cost of transport) or
+        ``electrical`` (electrical cost of transport of DC gear-motors; needs ``motor``).
+    motor : Motor or dict, optional
+        The joints' DC gear-motors (:class:`~underwalk.design.problem.Motor`, or a dict with keys
+        ``resistance`` [ohm], ``gear_ratio``, ``torque_constant`` [N m / A], optionally ``regeneration``):
+        each one value or one per actuated joint. With a motor the electrical cost is reported whatever
+        the objective (``summary()["electrical_cost"]``).
 
     Returns
     -------
@@ -397,7 +413,7 @@ def design_gait(robot: str | Path = "compass-gait", *, speed: float, step_length
     model, spec = robot_spec(robot)
     problem = GaitProblem(model, spec, Targets(float(speed), None if step_length is None else float(step_length),
                                                float(slope)), limits, degree=degree, c=c, nodes=nodes,
-                          objective=objective)
+                          objective=objective, motor=motor)
     if progress is None:
         progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
     base = initial_guess(problem) if x0 is None else np.asarray(x0, dtype=float).reshape(-1)
@@ -430,7 +446,8 @@ def design_gait(robot: str | Path = "compass-gait", *, speed: float, step_length
             if bar is not None:
                 f, g, h = ev.values(xk)
                 viol = max(float(np.max(-g, initial=0.0)), float(np.max(np.abs(h), initial=0.0)))
-                bar.note(f"start {k + 1}/{starts} iteration {it[0]}: cost {f * cost_scale:.6g} N^2 m,"
+                unit = " N^2 m" if problem.objective == "torque" else ""
+                bar.note(f"start {k + 1}/{starts} iteration {it[0]}: cost {f * cost_scale:.6g}{unit},"
                          f" max violation {viol:.3g}")
 
         if max(float(np.max(-g0, initial=0.0)), float(np.max(np.abs(h0), initial=0.0))) > FEAS_TOL:
@@ -531,7 +548,7 @@ def _rebuild(robot: str, speed: float, kw: dict, d: dict) -> DesignResult:
     problem = GaitProblem(model, spec, Targets(float(speed), None if sl is None else float(sl),
                                                float(kw.get("slope", 0.0))), kw.get("limits") or Limits(),
                           degree=kw.get("degree", 5), c=kw.get("c"), nodes=kw.get("nodes", 32),
-                          objective=kw.get("objective", "torque"))
+                          objective=kw.get("objective", "torque"), motor=kw.get("motor"))
     return DesignResult(d["status"], d["message"], d["blocking"], problem, d["x"], problem.orbit(d["x"]),
                         d["margins"], d["dense_margins"], d["solve_time_s"], d["iterations"], d["starts"])
 

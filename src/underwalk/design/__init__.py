@@ -6,9 +6,9 @@ A robot is a name of :data:`ROBOTS` or a robot file, designed in the family its 
 (:func:`load_robot`, :mod:`underwalk.design.robot`).
 """
 
-from .problem import GaitProblem, Limits, Orbit, RobotSpec, Targets
+from .problem import GaitProblem, Limits, Motor, Orbit, RobotSpec, Targets
 from .robot import load_robot
 from .solve import ROBOTS, DesignResult, design_gait, design_sweep
 
-__all__ = ["GaitProblem", "Limits", "Orbit", "RobotSpec", "Targets", "ROBOTS", "DesignResult", "design_gait",
+__all__ = ["GaitProblem", "Limits", "Motor", "Orbit", "RobotSpec", "Targets", "ROBOTS", "DesignResult", "design_gait",
            "design_sweep", "load_robot"]

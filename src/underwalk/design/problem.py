@@ -297,6 +297,8 @@ class Orbit:
 
     ``ok`` is False when the orbit does not exist (no positive fixed point; then the rates are NaN).
     ``constraints`` maps each constraint name to its values (``>= 0`` holds; equalities ``== 0``).
+    ``cost`` is J [N^2 m], ``cot`` the mechanical cost of transport, ``electrical`` the electrical cost of
+    transport (NaN without a :class:`Motor`), ``objective`` the one the problem minimizes.
     """
 
     A: np.ndarray

@@ -86,6 +86,10 @@ def test_an_edited_robot_file_invalidates_exactly_its_runs(tmp_path, capsys):
         assert main(["sweep", sc, *common, "--out", str(tmp_path / "o")]) == 0
     capsys.readouterr()
     assert len(StudyDB(db, create=False)) == 4
+    assert main(["runs", str(db)]) == 0                 # two scenarios in one database: the listing names them
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].split()[:2] == ["key", "scenario"]
+    assert {ln.split()[1] for ln in lines[2:6]} == {"a", "thesis-lagrange4"}
 
     def rerun(sc):
         assert main(["sweep", sc, *common, "--out", str(tmp_path / "o")]) == 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 __all__ = ["register", "format_table", "MAIN_METRICS"]
 
@@ -34,8 +35,11 @@ def format_table(rows: list[dict], inputs: list[str]) -> list[str]:
     is quoted, so every line splits on whitespace into its cells.
     """
     metrics = [m for m in MAIN_METRICS if any(r.get(m) is not None for r in rows)]
-    header = ["key", *inputs, "status", *metrics]
-    body = [[r["key"][:KEY_CHARS], *(_cell(r["inputs"].get(n), 10) for n in inputs), r["status"],
+    # the scenario too when the listed runs come from several (a database shared by studies, reproduce's)
+    several = len({r.get("scenario") for r in rows}) > 1
+    header = ["key", *(["scenario"] if several else []), *inputs, "status", *metrics]
+    body = [[r["key"][:KEY_CHARS], *([_cell(Path(str(r["scenario"])).stem, 10)] if several else []),
+             *(_cell(r["inputs"].get(n), 10) for n in inputs), r["status"],
              *(_cell(r.get(m), 6) for m in metrics)] for r in rows]
     widths = [max(len(h), *(len(b[i]) for b in body)) if body else len(h) for i, h in enumerate(header)]
     return ["  ".join(c.ljust(w) for c, w in zip(line, widths)).rstrip() for line in [header, *body]]

@@ -203,9 +203,9 @@ def run_study(sc, points, db, *, fresh: bool = False, chunk: int = DEFAULT_CHUNK
     seen: set = set()
     todo = [i for i in todo if not (keys[i] in seen or seen.add(keys[i]))]
     chunks = [todo[a:a + chunk] for a in range(0, len(todo), chunk)]
-    name = sc.name
+    name = sc.source              # the rows name the scenario by its file (names can repeat: a copy keeps its name)
     done: dict = {}
-    with bar_of(len(todo), f"sweep {name}") if progress else _NoBar() as bar:
+    with bar_of(len(todo), f"sweep {sc.name}") if progress else _NoBar() as bar:
         def write(_index, rows):
             db.put(rows)
             for row in rows:

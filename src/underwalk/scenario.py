@@ -680,6 +680,29 @@ def _function(spec: dict):
     return C.Constant(spec["value"])
 
 
+def function_table(fn) -> dict | None:
+    """A ``[constraints.qN]`` table that builds exactly ``fn`` (same floats), or None if there is none: the
+    inverse of reading a constraint table (used to write presets out as tables)."""
+    from . import constraints as C
+
+    if isinstance(fn, C.Lagrange):
+        return {"kind": "lagrange", "points": [[float(a), float(b)] for a, b in zip(fn.nodes, fn.values)]}
+    if isinstance(fn, C.Bezier):
+        return {"kind": "bezier", "control": [float(v) for v in fn.control_values],
+                "q1_start": float(fn.q1_start), "q1_end": float(fn.q1_end)}
+    if isinstance(fn, C.Spline):
+        return {"kind": "spline", "points": [[float(a), float(b)] for a, b in zip(fn.nodes, fn.values)],
+                "bc": str(fn.bc_type)}
+    if isinstance(fn, C.Constant):
+        return {"kind": "constant", "value": float(fn(0.0))}
+    if isinstance(fn, C.Polynomial):
+        c, center, scale = fn.coefs_scaled
+        if center == 0.0 and scale == 1.0:
+            return {"kind": "polynomial", "coefs": [float(v) for v in c], "order": "ascending",
+                    "domain": [float(fn.domain[0]), float(fn.domain[1])]}
+    return None
+
+
 def _parse_toml(text: str, src: str) -> dict:
     """``tomllib.loads`` with every failure (syntax, nesting too deep for the parser) as one ConfigError."""
     try:

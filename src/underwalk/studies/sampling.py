@@ -543,28 +543,6 @@ def _materialize(data: dict, source: str) -> tuple[dict | None, str | None]:
 
 # ---------------------------------------------------------------------------------------------- constraints
 
-def _function_table(fn) -> dict | None:
-    """A [constraints.qN] table that builds exactly ``fn`` (same floats), or None if there is none."""
-    from .. import constraints as C
-
-    if isinstance(fn, C.Lagrange):
-        return {"kind": "lagrange", "points": [[float(a), float(b)] for a, b in zip(fn.nodes, fn.values)]}
-    if isinstance(fn, C.Bezier):
-        return {"kind": "bezier", "control": [float(v) for v in fn.control_values],
-                "q1_start": float(fn.q1_start), "q1_end": float(fn.q1_end)}
-    if isinstance(fn, C.Spline):
-        return {"kind": "spline", "points": [[float(a), float(b)] for a, b in zip(fn.nodes, fn.values)],
-                "bc": str(fn.bc_type)}
-    if isinstance(fn, C.Constant):
-        return {"kind": "constant", "value": float(fn(0.0))}
-    if isinstance(fn, C.Polynomial):
-        c, center, scale = fn.coefs_scaled
-        if center == 0.0 and scale == 1.0:
-            return {"kind": "polynomial", "coefs": [float(v) for v in c], "order": "ascending",
-                    "domain": [float(fn.domain[0]), float(fn.domain[1])]}
-    return None
-
-
 #: expanded presets: (constraints, robot, scenario tables as JSON, source) -> (tables, None) or (None, reason)
 _PRESETS: dict[tuple, tuple[dict | None, str | None]] = {}
 
@@ -605,7 +583,7 @@ def _expand_into(new: dict, source: str, what: str) -> None:
 
 def _expand(data: dict, source: str) -> tuple[dict | None, str | None]:
     from .. import constraints as C
-    from ..scenario import Scenario
+    from ..scenario import Scenario, function_table
 
     cons = data["constraints"]
     preset = str(cons["preset"]).strip().lower().replace("_", "-")
@@ -619,7 +597,7 @@ def _expand(data: dict, source: str) -> tuple[dict | None, str | None]:
     cset = C.preset(preset)
     tables: dict[str, Any] = {"name": cset.name} if cset.name else {}
     for idx, fn in cset.items():
-        tbl = _function_table(fn)
+        tbl = function_table(fn)
         if tbl is None:
             return None, (f"constraints.preset = {preset!r}: its {names[idx]} is a {type(fn).__name__} with no"
                           f" table form (scaled coefficients); write your own [constraints.{names[idx]}] tables")

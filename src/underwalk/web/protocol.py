@@ -170,28 +170,6 @@ def merge_tables(base: dict, tables: dict, *, expanded: dict | None = None) -> d
 # --------------------------------------------------------------------------- constraints
 
 
-def _function_table(fn) -> dict | None:
-    """A scenario-file table that builds exactly ``fn`` (same floats), or None if there is none."""
-    from .. import constraints as C
-
-    if isinstance(fn, C.Lagrange):
-        return {"kind": "lagrange", "points": [[float(a), float(b)] for a, b in zip(fn.nodes, fn.values)]}
-    if isinstance(fn, C.Bezier):
-        return {"kind": "bezier", "control": [float(v) for v in fn.control_values],
-                "q1_start": float(fn.q1_start), "q1_end": float(fn.q1_end)}
-    if isinstance(fn, C.Spline):
-        return {"kind": "spline", "points": [[float(a), float(b)] for a, b in zip(fn.nodes, fn.values)],
-                "bc": str(fn.bc_type)}
-    if isinstance(fn, C.Constant):
-        return {"kind": "constant", "value": float(fn(0.0))}
-    if isinstance(fn, C.Polynomial):
-        c, center, scale = fn.coefs_scaled
-        if center == 0.0 and scale == 1.0:
-            return {"kind": "polynomial", "coefs": [float(v) for v in c], "order": "ascending",
-                    "domain": [float(fn.domain[0]), float(fn.domain[1])]}
-    return None
-
-
 def expand_constraints(cset, names) -> dict | None:
     """The explicit ``[constraints]`` tables (one per coordinate) that rebuild ``cset`` exactly.
 
@@ -208,9 +186,11 @@ def expand_constraints(cset, names) -> dict | None:
         ``{"name": ..., "q2": {...}, ...}``; None when some member has no table form
         (then the page shows the curves without editable points).
     """
+    from ..scenario import function_table
+
     out = {"name": cset.name} if cset.name else {}
     for idx, fn in cset.items():
-        tbl = _function_table(fn)
+        tbl = function_table(fn)
         if tbl is None:
             return None
         out[names[idx]] = tbl

@@ -78,6 +78,11 @@ def _run(args) -> int:
           f" tau for {', '.join(names[i] for i in exp.actuated)}")
     print(f"  phase theta = {theta}, accepted in [{exp.theta_range[0]:.6g}, {exp.theta_range[1]:.6g}] rad"
           f" (domain [{exp.domain[0]:.6g}, {exp.domain[1]:.6g}] + margin {margin:g})")
+    return _print_files(exp)
+
+
+def _print_files(exp) -> int:
+    """The end of an export's report: saturation, the files written, how to build them."""
     print("  saturation: " + ("none" if exp.max_torque is None
                               else ", ".join(f"{v:g}" for v in exp.max_torque) + " N m"))
     for p in exp.files:
@@ -136,12 +141,7 @@ def _run_embedding(sc, args) -> int:
           f" q2 in [{exp.q2_range[0]:.6g}, {exp.q2_range[1]:.6g}] rad")
     print(f"  feedback: LQR gain K(t) from a {exp.gain_points}-point table; knee PD kp = {ctl.knee_gains.kp:g},"
           f" kd = {ctl.knee_gains.kd:g}; singular when |det beta| < {exp.singular_tol:g} N m/rad")
-    print("  saturation: " + ("none" if exp.max_torque is None
-                              else ", ".join(f"{v:g}" for v in exp.max_torque) + " N m"))
-    for p in exp.files:
-        print(f"  wrote {p}")
-    print(f"  build: cd {exp.out_dir} && make   (or: cc -std=c99 -O2 -o uw_main main.c underwalk_controller.c -lm)")
-    return 0
+    return _print_files(exp)
 
 
 def register(sub) -> None:

@@ -195,6 +195,85 @@ def test_symbolic_tree_equals_kernels():
     assert isinstance(sym.P, sp.Expr)
 
 
+def _random_motor_map(model, rng):
+    """The tree with each actuated link's motor pushing against a random other link (a valid motor map)."""
+    from dataclasses import replace
+
+    P = model.params
+    n = P.n
+    for _ in range(100):                       # bounded: most draws are valid (singular maps are rare)
+        against = [P.parents[0]] + [int(rng.choice([j for j in range(n) if j != i])) for i in range(1, n)]
+        try:
+            mp = replace(P, motor_against=tuple(against))
+        except ParameterError:
+            continue
+        if mp.has_motor_map:
+            return Model(mp, model.coords, name=f"{model.name}, motor map {tuple(against)}")
+    raise AssertionError("no valid motor map drawn in 100 tries")
+
+
+@pytest.mark.parametrize("n", (3, 5, 6))
+def test_motor_map_against_pinocchio_body_torques(trees, n):
+    """A motor between links i and r applies +u to link i and -u to link r: Pinocchio's RNEA with these two
+    external body torques gives the generalized force, which must be the model's B u; the motor-torque
+    kernels must give the same accelerations as the identity-mapped tree driven by B u."""
+    base = trees[n]
+    model = _random_motor_map(base, np.random.default_rng(100 + n))
+    params = model.params
+    pm, pd, jids = _pin_tree(params)
+    order = _dfs(params)
+    P = model.coords.permutation_matrix() @ np.eye(n)[:, order]     # q = P theta_pin
+    act_links = [model.coords.order[k] for k in model.actuated_indices]
+    rng = np.random.default_rng(n)
+    B = model.input_matrix()
+    assert not np.array_equal(B, base.input_matrix())
+    for _ in range(3):
+        q = rng.uniform(-3, 3, n)
+        dq = rng.uniform(-3, 3, n)
+        u = rng.normal(0, 5, model.m)
+        th = _to_tree(model, q)[order]
+        fext = [pin.Force.Zero() for _ in range(pm.njoints)]
+        for col, i in enumerate(act_links):
+            r = params.motor_against[i]
+            fext[jids[i]] = fext[jids[i]] + pin.Force(np.zeros(3), np.array([0.0, u[col], 0.0]))
+            if r >= 0:
+                fext[jids[r]] = fext[jids[r]] + pin.Force(np.zeros(3), np.array([0.0, -u[col], 0.0]))
+        z = np.zeros(n)
+        gen = pin.rnea(pm, pd, th, z, z).copy() - pin.rnea(pm, pd, th, z, z, fext).copy()
+        # sums of a few +-u of O(5): round-off ~1e-14
+        np.testing.assert_allclose(B @ u, P @ gen, rtol=0, atol=1e-12)
+        # the kernels take motor torques: the same accelerations as the plain tree driven by the forces B u
+        # (through the same Cholesky; 1e-12 of |ddq| for cond(D) up to ~1e4)
+        a_map = model.forward_dynamics(q, dq, u)
+        a_ref = base.forward_dynamics(q, dq, (B @ u)[list(base.actuated_indices)])
+        np.testing.assert_allclose(a_map, a_ref, rtol=0, atol=1e-12 * max(1.0, np.abs(a_ref).max()))
+        D, h = model.mass_matrix(q), model.bias(q, dq)
+        out = np.empty(n)
+        model.kernels.plant_solve_into(D, h, u, out)
+        np.testing.assert_allclose(out, a_ref, rtol=0, atol=1e-12 * max(1.0, np.abs(a_ref).max()))
+    # the symbolic model's B is the Jacobian of the motor angles (written separately, lagrange.derive)
+    np.testing.assert_array_equal(np.array(model.symbolic.B, dtype=float), B)
+    # the motor speeds S dq and B = S^T (virtual work)
+    np.testing.assert_array_equal(model.motor_matrix().T, B)
+
+
+def test_bad_motor_maps_are_named():
+    from dataclasses import replace
+
+    tree = planar_tree([0.5, 0.4, 0.6, 0.3], [2.0, 1.0, 3.0, 0.7], [0.2, 0.3, 0.1, 0.15], [0.01, 0.02, 0.05, 0.0],
+                       parents=[-1, 0, 0, 2], swing=1).params
+    with pytest.raises(ParameterError, match=r"motor_against\[2\] = 2: the motor of link 3 .* its own link"):
+        replace(tree, motor_against=(-1, 0, 2, 2))
+    with pytest.raises(ParameterError, match=r"motor_against\[1\] = -1: .* the ground would also turn the passive"):
+        replace(tree, motor_against=(-1, -1, 0, 2))
+    with pytest.raises(ParameterError, match=r"two motors turn the same relative angle"):
+        replace(tree, motor_against=(-1, 2, 1, 2))
+    with pytest.raises(ParameterError, match=r"link 1 .* has no motor"):
+        replace(tree, motor_against=(2, 0, 0, 2))
+    with pytest.raises(ParameterError, match=r"motor_against has 3 entries"):
+        replace(tree, motor_against=(-1, 0, 0))
+
+
 def test_chain_as_tree_is_the_chain():
     """parents = (-1, 0, 1, ...) is the serial chain: same kernels module as planar_chain."""
     from underwalk.model import planar_chain

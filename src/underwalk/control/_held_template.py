@@ -9,12 +9,13 @@
 #   dmot (m,)      reflected rotor inertia G^2 J_m [kg m^2] added to D[a, a] of each actuated coordinate
 #   visc (m,)      viscous friction b [N m s/rad]; coul (m,) Coulomb friction F_c [N m]
 #   veps (1,)      velocity scale of the smoothed Coulomb law [rad/s]
-#   aidx (m,)      int64, the actuated coordinates (the plant's B = columns of the identity)
+#   aidx (m,)      int64, the actuated coordinates
 #
-# Applied joint torque (the losses act on the true velocity, continuously, between samples):
-#   tau_a = tau_hold_a - b_a dq_a - F_c,a tanh(dq_a / veps)
-# Plant: (D(q) + diag_act(G^2 J_m)) ddq + h(q, dq) = B tau   (Spong's reflected-inertia model:
-# the rotor turns at G dq_a; its gyroscopic coupling with the carrying link is neglected, so the
+# Applied motor torque (the losses act on the true motor speed w = S dq, continuously, between samples;
+# S = MOTOR_S of the model's generated module, rows of the identity unless the robot has a motor map):
+#   tau_a = tau_hold_a - b_a w_a - F_c,a tanh(w_a / veps)
+# Plant: (D(q) + S^T diag(G^2 J_m) S) ddq + h(q, dq) = B tau,  B = S^T   (Spong's reflected-inertia
+# model: the rotor turns at G w_a; its gyroscopic coupling with the carrying link is neglected, so the
 # added inertia is constant and brings no Coriolis terms).
 
 import math
@@ -42,9 +43,17 @@ def control(t, x, cd, ws, D, h, tau):
     mass_bias_into(x[:n], x[n:], pp, D, h)
     ok = True
     for a in range(tau.shape[0]):
-        j = aidx[a]
-        D[j, j] += dmot[a]
-        v = x[n + j]
+        if MOTOR_IDENTITY:
+            j = aidx[a]
+            D[j, j] += dmot[a]
+            v = x[n + j]
+        else:
+            v = 0.0
+            for i in range(n):
+                v += MOTOR_S[a, i] * x[n + i]
+                if MOTOR_S[a, i] != 0.0:
+                    for j in range(n):
+                        D[i, j] += dmot[a] * MOTOR_S[a, i] * MOTOR_S[a, j]
         tau[a] = hold[a] - visc[a] * v - coul[a] * math.tanh(v / veps[0])
         if not math.isfinite(tau[a]):
             ok = False

@@ -27,8 +27,10 @@
 #   den    = D_uu (1 - sum_a c_a Phi_a') / c_u + sum_a D_ua Phi_a'
 #   ddth   = -(h_u + sum_a D_ua w_a - D_uu (sum_a c_a w_a) / c_u) / den,
 #   w_a    = Phi_a'' dth^2 - k1_a e_a - k2_a de_a,  ddq_a = w_a + Phi_a' ddth,
-#   ddq_u  = (ddth - sum_a c_a ddq_a) / c_u,          tau_a = (D ddq + h)_a,
+#   ddq_u  = (ddth - sum_a c_a ddq_a) / c_u,          gen_a = (D ddq + h)_a,
 # which for c = e_u is exactly the thesis's (4.9) (and the same floating-point operations).
+# The motor torques are tau = gen where every motor turns its own joint (MOTOR_IDENTITY), else
+# tau = MOTOR_INV gen (the motor map of the model's generated module: (B tau)[idx] = gen).
 
 import numpy as np
 from numba import njit
@@ -39,7 +41,7 @@ REUSES_MODEL = True
 @njit(cache=True, error_model="numpy")
 def make_work(cd):
     k = cd[1].shape[0]
-    return (np.empty(k), np.empty(k), np.empty(k), np.empty(k), np.empty(3))
+    return (np.empty(k), np.empty(k), np.empty(k), np.empty(k), np.empty(3), np.empty(k))
 
 
 @njit(cache=True, error_model="numpy")
@@ -61,7 +63,7 @@ def _finite_time(e, de, alpha, eps):
 @njit(cache=True, error_model="numpy", inline="always")
 def control(t, x, cd, ws, D, h, tau):
     pc, idx, k1, k2, c, ui, br, nbr, cf, law = cd
-    phi, dphi, ddphi, w, sc = ws
+    phi, dphi, ddphi, w, sc, gen = ws
     n = N
     k = idx.shape[0]
     q = x[:n]
@@ -103,7 +105,17 @@ def control(t, x, cd, ws, D, h, tau):
         s = D[j, u] * ddqu + h[j]
         for b in range(k):
             s += D[j, idx[b]] * (w[b] + dphi[b] * ddth)
-        tau[a] = s
+        gen[a] = s
+    # the motor torques: the generalized forces themselves, or through the motor map (B u)[idx] = gen
+    if MOTOR_IDENTITY:
+        for a in range(k):
+            tau[a] = gen[a]
+    else:
+        for a in range(k):
+            s = 0.0
+            for b in range(k):
+                s += MOTOR_INV[a, b] * gen[b]
+            tau[a] = s
     sc[0] = den
     sc[1] = th
     sc[2] = dth
@@ -113,7 +125,7 @@ def control(t, x, cd, ws, D, h, tau):
 @njit(cache=True, error_model="numpy", inline="always")
 def outputs(t, x, cd, ws, y, dy):
     idx = cd[1]
-    phi, dphi, ddphi, w, sc = ws
+    phi, dphi, ddphi, w, sc, gen = ws
     n = N
     for a in range(idx.shape[0]):
         y[a] = x[idx[a]] - phi[a]

@@ -493,7 +493,8 @@ def _build(problem: GaitProblem) -> ADFunctions:
     speed = L / T
     tau2 = ca.sum1(tau ** 2).T                                     # (npts, 1)
     cost = ca.dot(wv, tau2 * dtds) / L
-    dq_act = ca.vertcat(*[dq[jq, :] for jq in act])
+    dq_act = (ca.sparsify(ca.DM(problem.B.T)) @ dq if problem.motor_map     # the motors' speeds
+              else ca.vertcat(*[dq[jq, :] for jq in act]))
     power = tau * dq_act
     cot = ca.dot(wv, ca.sum1(ca.sqrt(power ** 2 + POWER_SMOOTHING ** 2)).T * dtds) / (problem.weight * L)
     elec = ca.SX(math.nan)

@@ -399,6 +399,7 @@ class GaitProblem:
             raise ParameterError("objective = 'electrical' needs a motor: motor=Motor(resistance=R, gear_ratio=G,"
                                  " torque_constant=KT) (CLI: --motor-resistance, --gear-ratio, --torque-constant)")
         self.B = np.asarray(model.input_matrix(), dtype=float)
+        self.motor_map = model.has_motor_map
         self._motor = None if self.motor is None else \
             self.motor.per_joint(self.k, tuple(model.coords.names[j] for j in self.act))
 
@@ -509,7 +510,7 @@ class GaitProblem:
         speed = L / T if T > 0 else 0.0
         cost = float(w @ (np.sum(tau ** 2, axis=0) * dtds)) / L if L > 0 else math.inf
         # mechanical cost of transport int sum |tau_a dq_a| dt / (M g L), |P| smoothed as sqrt(P^2 + (0.01 W)^2)
-        power = tau * dq[act]
+        power = tau * (self.B.T @ dq if self.motor_map else dq[act])     # motor torque times motor speed
         cot = float(w @ (np.sum(np.sqrt(power ** 2 + 1e-4), axis=0) * dtds)) / (self.weight * L) if L > 0 \
             else math.inf
         elec = self.electrical_cost(tau, dq, dtds, w, L) if self._motor is not None else math.nan

@@ -193,4 +193,6 @@ def fingerprint(model) -> str:
     h.update(np.ascontiguousarray(model.p, dtype="<f8").tobytes())
     h.update(repr((tuple(P.parents), int(P.swing), tuple(bool(a) for a in P.actuated),
                    tuple(model.coords.order))).encode())
+    if P.has_motor_map:                 # (absent for the default, so that older fingerprints stay valid)
+        h.update(repr(("motor_against", tuple(P.motor_against))).encode())
     return "sha256:" + h.hexdigest()

@@ -46,6 +46,9 @@ FEAS_TOL = 1e-6
 #: grid points (checked on a 4x finer grid: the orbit's quantities are smooth, their variation between Chebyshev
 #: nodes is far below this)
 GRID_MARGIN = 2e-3
+#: how many times a design that fails only between its grid's nodes is solved again on a grid twice as fine
+#: (the violation between nodes shrank about 5x per doubling on RABBIT's swing-foot clearance)
+MAX_REFINE = 2
 
 #: the NLP solvers of :func:`design_gait` (``solver=``, ``underwalk design --solver``)
 SOLVERS = ("ipopt", "slsqp")
@@ -465,7 +468,7 @@ def design_gait(robot: str | Path = "compass-gait", *, speed: float, step_length
                 limits: Limits | None = None, degree: int = 5, slope: float = 0.0, c=None, starts: int = 3,
                 max_iter: int = 150, nodes: int = 32, seed: int = 0, progress: bool | None = None,
                 x0=None, objective: str = "torque", motor: Motor | dict | None = None,
-                solver: str | None = None, _refined: bool = False) -> DesignResult:
+                solver: str | None = None, _refined: int = 0) -> DesignResult:
     """Design a periodic gait: minimize ``J = (1/L) int |tau|^2 dt`` over impact-invariant Bezier constraints.
 
     Parameters
@@ -492,8 +495,9 @@ def design_gait(robot: str | Path = "compass-gait", *, speed: float, step_length
         Solver iterations per start (1..2000).
     nodes : int
         Chebyshev intervals of the optimization grid (8..2000). A design that holds on it but fails a
-        constraint between its nodes (checked on a 4x finer grid) is solved once more, from there, on a grid
-        twice as fine; if that fails too the constraint is named as the blocking one.
+        constraint between its nodes (checked on a 4x finer grid) is solved again, from there, on a grid
+        twice as fine (at most ``MAX_REFINE`` = 2 times); if that fails too the constraint is named as the
+        blocking one.
     seed : int
         Seed of the perturbed starts.
     progress : bool, optional
@@ -621,14 +625,14 @@ def design_gait(robot: str | Path = "compass-gait", *, speed: float, step_length
                f" {o.period:.4g} s, map slope {o.delta_zero2:.4g}")
     elif viol <= FEAS_TOL and o.ok:
         # every constraint holds on the grid, but one fails between its nodes (the 4x finer grid): that one is
-        # named (dropping constraints on the grid, as the diagnosis does, cannot tell which). Once, the design
-        # is solved again from this point on a grid twice as fine.
+        # named (dropping constraints on the grid, as the diagnosis does, cannot tell which). Up to twice
+        # (MAX_REFINE), the design is solved again from this point on a grid twice as fine.
         dname = dname or "fixed_point"
         tried = None
-        if not _refined and 2 * problem.N <= 2000:
+        if _refined < MAX_REFINE and 2 * problem.N <= 2000:
             finer = design_gait(robot, speed=speed, step_length=step_length, limits=limits, degree=degree, slope=slope,
                                 c=c, starts=1, max_iter=max_iter, nodes=2 * problem.N, seed=seed, progress=False,
-                                x0=x, objective=objective, motor=motor, solver=solver, _refined=True)
+                                x0=x, objective=objective, motor=motor, solver=solver, _refined=_refined + 1)
             finer.starts = records + [dict(r, note=f"refined on {2 * problem.N} nodes: {dname!r} failed between the"
                                            f" {problem.N}-node grid's nodes") for r in finer.starts]
             finer.solve_time_s += elapsed
@@ -645,7 +649,7 @@ def design_gait(robot: str | Path = "compass-gait", *, speed: float, step_length
             msg += f"; solved again on {tried.problem.N} nodes from there: {tried.message}"
             records = tried.starts
             total_iter, elapsed = tried.iterations, tried.solve_time_s
-        elif not _refined:
+        elif _refined < MAX_REFINE:
             msg += f"; try nodes={2 * problem.N} (--nodes)"
     else:
         status = "infeasible"

@@ -95,6 +95,9 @@ class EmbeddingCoordinates:
         if tuple(model.actuated_indices) != (1, 2, 3):
             raise ParameterError(f"{model.name}: needs q1 passive and q2, q3, q4 actuated,"
                                  f" got actuated indices {model.actuated_indices}")
+        if model.has_motor_map:
+            raise ParameterError(f"{model.name}: the Acrobot embedding needs every motor on its own joint"
+                                 f" (motor_against = {model.params.motor_against} is a motor map)")
         if not isinstance(knees, KneeConstraints):
             raise ParameterError(f"knees = {knees!r}: must be a KneeConstraints")
         self.model = model

@@ -222,7 +222,7 @@ _SOURCE = """\
  *   den = D_uu (1 - sum_a c_a Phi_a') / c_u + sum_a D_ua Phi_a'
  *   num = h_u + sum_a D_ua w_a - D_uu (sum_a c_a w_a) / c_u
  *   ddtheta = -num / den, ddq_a = w_a + Phi_a' ddtheta, ddq_u = (ddtheta - sum_a c_a ddq_a) / c_u
- *   tau_a = (D ddq + h)_a
+ *   tau_a = (D ddq + h)_a@MOTORDOC@
  * Only sin and cos are called from libm; nothing is allocated; every global is const.
  */
 #include <math.h>
@@ -247,7 +247,7 @@ static const double uw_k2[UW_K] = @K2@;
 static const int uw_nbreaks[UW_K] = @NBR@;
 static const double uw_breaks[UW_K][UW_NB] = @BREAKS@;
 static const double uw_coefs[UW_K][UW_NB - 1][UW_ORDER] = @COEFS@;
-
+@MOTORCONST@
 @PARAMS@
 @MODEL@
 @PIECEWISE@
@@ -259,7 +259,7 @@ int uw_control(const double *q, const double *dq, double *tau)
     double theta = 0.0, dtheta = 0.0, cw = 0.0, cdphi = 0.0;
     double duu, num, den, ddtheta, s, e, de;
     int i, j, a, b;
-@SATDECL@
+@MOTORDECL@@SATDECL@
     for (a = 0; a < UW_K; ++a) {
         tau[a] = 0.0;
     }
@@ -307,9 +307,9 @@ int uw_control(const double *q, const double *dq, double *tau)
         for (b = 0; b < UW_K; ++b) {
             s += D[j][uw_idx[b]] * ddq[uw_idx[b]];
         }
-        tau[a] = s;
+        @STORE@
     }
-    for (a = 0; a < UW_K; ++a) {
+@MOTORMAP@    for (a = 0; a < UW_K; ++a) {
         if (!isfinite(tau[a])) {
             for (b = 0; b < UW_K; ++b) {
                 tau[b] = 0.0;
@@ -419,6 +419,27 @@ def _theta_text(c, names) -> str:
     return " + ".join(terms)
 
 
+def _motor_map_code(model) -> dict:
+    """The C text of the motor map: none where every motor turns its own joint (the generalized forces
+    on the actuated coordinates are the motor torques), else ``tau = inv(B[idx]) gen`` with the model's
+    ``input_matrix()`` (a motor pushing against another link than its parent, e.g. RABBIT's hips)."""
+    if not model.has_motor_map:
+        return {"@MOTORDOC@": "", "@MOTORCONST@": "", "@MOTORDECL@": "", "@STORE@": "tau[a] = s;", "@MOTORMAP@": ""}
+    idx = list(model.actuated_indices)
+    inv = np.linalg.inv(np.asarray(model.input_matrix(), dtype=float)[idx])
+    return {
+        "@MOTORDOC@": ("\n *   motor torques: tau = uw_motor_inv gen, gen_a = (D ddq + h)_a (the motor map: a motor"
+                       "\n *   pushing against another link than its parent turns several joint coordinates)"),
+        "@MOTORCONST@": ("/* Motor torques from the generalized forces on the constrained coordinates:\n"
+                         " * tau = uw_motor_inv gen (inverse of the rows uw_idx of the input matrix B). */\n"
+                         f"static const double uw_motor_inv[UW_K][UW_K] = {c_array(inv)};\n"),
+        "@MOTORDECL@": "    double gen[UW_K];\n",
+        "@STORE@": "gen[a] = s;",
+        "@MOTORMAP@": ("    for (a = 0; a < UW_K; ++a) {\n        s = 0.0;\n        for (b = 0; b < UW_K; ++b) {\n"
+                       "            s += uw_motor_inv[a][b] * gen[b];\n        }\n        tau[a] = s;\n    }\n"),
+    }
+
+
 def export_c(model, constraints, gains, out_dir, *, phase=None, max_torque=None, margin: float = 0.05,
              singular_tol: float = 1e-6, title: str = "") -> CExport:
     """Write the virtual-constraint controller as a C99 library with an example program.
@@ -489,6 +510,7 @@ def export_c(model, constraints, gains, out_dir, *, phase=None, max_torque=None,
         rng = (f"    /* designed domain [{lo!r}, {hi!r}] rad, margin {margin!r} rad */\n"
                f"    if ({' || '.join(range_lines)}) {{\n        return UW_ERR_OUT_OF_RANGE;\n    }}")
     limits, satdecl, saturate = saturation_code(lim)
+    motor = _motor_map_code(model)
     actuated = ", ".join(names[i] for i in idx)
     subs = {
         "@TITLE@": title, "@VERSION@": underwalk.__version__, "@ROBOT@": model.name,
@@ -506,6 +528,7 @@ def export_c(model, constraints, gains, out_dir, *, phase=None, max_torque=None,
         "@SAT@": "none" if lim is None else "|tau_i| <= " + ", ".join(f"{v:g}" for v in lim) + " N m",
         "@CODETABLE@": codes_table(RETURN_CODES),
         "@PIECEWISE@": piecewise_function("uw_constraints", "Phi, Phi', Phi'' of every constraint at theta"),
+        **motor,
     }
     theta_mid = 0.5 * (lo + hi) if math.isfinite(lo + hi) else 0.0
     q_mid = np.array(constraints.posture(theta_mid), dtype=float)

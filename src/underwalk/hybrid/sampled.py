@@ -345,7 +345,7 @@ def perturbed_plant(model, tol: float, seed: int | None = None, name: str | None
     keeps its centre of mass at mid-length. The centre of mass is clipped to the
     link. Gravity and actuation are unchanged.
     """
-    from ..model.params import ChainParams, Link
+    from ..model.params import Link
 
     if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not (math.isfinite(tol) and 0 <= tol < 1):
         raise ParameterError(f"plant_error = {tol!r}: a relative tolerance in [0, 1)")
@@ -364,7 +364,7 @@ def perturbed_plant(model, tol: float, seed: int | None = None, name: str | None
         new[i] = a
         if n - 1 - i != i:
             new[n - 1 - i] = a.reversed(links[n - 1 - i].name)
-    params = ChainParams(tuple(new), model.params.gravity, model.params.actuated)
+    params = replace(model.params, links=tuple(new))     # the same tree, actuation and motor map
     return model.with_params(params, name or f"{model.name} (perturbed {tol:g}, seed {seed})")
 
 

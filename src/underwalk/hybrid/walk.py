@@ -282,9 +282,10 @@ class Walker:
             tau = run.tau[:, :cut]
             xe = x[:, -1]
             dur = float(t[-1] - t[0])
-            # work of the actuated joints and peak torques over the step
+            # work of the motors (torque times motor speed S dq) and peak torques over the step
             act = list(model.actuated_indices)
-            power = np.abs(tau * x[n:][act]).sum(axis=0) if act else np.zeros(t.size)
+            speed = model.motor_matrix() @ x[n:] if model.has_motor_map else x[n:][act]
+            power = np.abs(tau * speed).sum(axis=0) if act else np.zeros(t.size)
             work = float(np.sum(0.5 * (power[1:] + power[:-1]) * np.diff(t))) if t.size > 1 else 0.0
             peak = np.abs(tau).max(axis=1) if tau.size else np.zeros(model.m)
             pre_q = pre_dq = post_q = post_dq = imp = None

@@ -64,6 +64,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import UnderwalkError
 
 __all__ = ["cache_dir", "structure_key", "load_kernels", "generate_source", "cache_entries", "clear_cache",
@@ -84,11 +86,13 @@ def cache_dir() -> Path:
 
 
 def structure_key(order: tuple[int, ...], actuated: tuple[bool, ...], parents: tuple[int, ...] | None = None,
-                  swing: int | None = None) -> str:
-    """Hash of everything the generated code depends on (a tree's parents and swing link included)."""
+                  swing: int | None = None, motor_against: tuple[int, ...] | None = None) -> str:
+    """Hash of everything the generated code depends on (a tree's parents and swing link, a motor map)."""
     h = hashlib.sha256()
     n = len(order)
     tree = "" if _is_chain(n, parents, swing) else f"|parents={tuple(parents)}|swing={swing}"
+    if _has_motor_map(n, parents, motor_against):
+        tree += f"|motor_against={tuple(motor_against)}"
     h.update(f"v{CODEGEN_VERSION}|order={order}|act={actuated}{tree}".encode())
     h.update((_HERE / "codegen.py").read_bytes())   # the generator; lagrange.py is not used by it
     return h.hexdigest()[:16]
@@ -96,6 +100,12 @@ def structure_key(order: tuple[int, ...], actuated: tuple[bool, ...], parents: t
 
 def _is_chain(n: int, parents, swing) -> bool:
     return (parents is None or tuple(parents) == tuple(range(-1, n - 1))) and (swing is None or swing == n - 1)
+
+
+def _has_motor_map(n: int, parents, motor_against) -> bool:
+    """Whether some motor pushes against another link than its parent."""
+    par = tuple(range(-1, n - 1)) if parents is None else tuple(parents)
+    return motor_against is not None and tuple(motor_against) != par
 
 
 # --------------------------------------------------------------------------- limits
@@ -143,7 +153,7 @@ class _Gen:
     h_phi; ``Dt_r_s``, ``ht_r`` in relative (tree) coordinates.
     """
 
-    def __init__(self, order, actuated, parents=None, swing=None):
+    def __init__(self, order, actuated, parents=None, swing=None, motor_against=None):
         self.n = n = len(order)
         self.order = tuple(order)
         inv = [0] * n
@@ -169,6 +179,40 @@ class _Gen:
         self.desc = [sorted(k for k in range(n) if j in anc[k]) for j in range(n)]   # strict descendants
         self.path = anc[self.swing] + [self.swing]                      # links from the stance foot to the swing foot
         self.is_chain = par == tuple(range(-1, n - 1))
+        # the motor map: motor col (robot coordinate act[col], link i) turns phi_i - phi_r, r = against[i];
+        # its torque acts on the tree coordinates +(i and its ancestors) -(r and its ancestors)
+        ag = par if motor_against is None else tuple(int(r) for r in motor_against)
+        if len(ag) != n or any(not -1 <= r < n for r in ag):
+            raise CodegenError(f"motor_against = {ag}: one link index (or -1, the ground) per link")
+        self.against = ag
+        self.motor = []                                                 # per column: {tree coordinate: +-1}
+        for a in self.act:
+            i = order[a]
+            r = ag[i]
+            up_i = set(anc[i]) | {i}
+            up_r = (set(anc[r]) | {r}) if r >= 0 else set()
+            self.motor.append({**{j: 1 for j in up_i - up_r}, **{j: -1 for j in up_r - up_i}})
+        self.identity_motors = all(m == {order[a]: 1} for m, a in zip(self.motor, self.act))
+        tt = ["0.0"] * n                                                # generalized force per tree coordinate
+        for j in range(n):
+            terms = [(sg, col) for col, m in enumerate(self.motor) for jj, sg in m.items() if jj == j]
+            if not terms:
+                continue
+            e = "".join((f"u[{c}]" if k == 0 and sg > 0 else f"-u[{c}]" if k == 0 else
+                         f" + u[{c}]" if sg > 0 else f" - u[{c}]") for k, (sg, c) in enumerate(terms))
+            tt[j] = e if len(terms) == 1 and terms[0][0] > 0 else f"({e})"
+        self.tau_theta = tt
+
+    def motor_matrices(self):
+        """``S`` (m, n): motor angles = S q (robot coordinates); ``Binv`` (m, m): motor torques from the
+        generalized forces on the actuated coordinates, ``u = Binv (B u)[act]``."""
+        n, m = self.n, len(self.act)
+        S = np.zeros((m, n))
+        for col, mot in enumerate(self.motor):
+            for j, sg in mot.items():
+                S[col, self.inv[j]] = float(sg)
+        Bact = S[:, self.act].T
+        return S, np.linalg.inv(Bact) if m else np.zeros((0, 0))
 
     def related(self, j, k):
         """Whether links j < k couple in K: j is an ancestor of k."""
@@ -303,9 +347,7 @@ class _Gen:
     def torque_phi(self):
         """f_j = (T^-T B u)_j - hp_j with (T^-T tau)_j = tau_theta_j - sum_{children c of j} tau_theta_c."""
         n = self.n
-        tt = ["0.0"] * n
-        for col, a in enumerate(self.act):
-            tt[self.order[a]] = f"u[{col}]"
+        tt = self.tau_theta
         ls = []
         for j in range(n):
             pos = [] if tt[j] == "0.0" else [tt[j]]
@@ -385,7 +427,7 @@ def _function(name, args, lines, ret=None, inline=False):
 
 
 def generate_source(order: tuple[int, ...], actuated: tuple[bool, ...], parents: tuple[int, ...] | None = None,
-                    swing: int | None = None) -> str:
+                    swing: int | None = None, motor_against: tuple[int, ...] | None = None) -> str:
     """Python/numba source of the kernels of a chain or tree structure.
 
     Parameters
@@ -400,6 +442,12 @@ def generate_source(order: tuple[int, ...], actuated: tuple[bool, ...], parents:
         Default: the serial chain ``(-1, 0, ..., n-2)``.
     swing : int, optional
         Link whose distal end is the swing foot (default ``n - 1``).
+    motor_against : tuple of int, optional
+        The link each link's motor pushes against (default: its parent; see
+        :class:`underwalk.model.params.ChainParams`). The kernels take motor
+        torques; the module's ``MOTOR_S`` (motor angles ``= S q``) and
+        ``MOTOR_INV`` (motor torques from the generalized forces on the
+        actuated coordinates) serve the controllers.
 
     Returns
     -------
@@ -409,8 +457,9 @@ def generate_source(order: tuple[int, ...], actuated: tuple[bool, ...], parents:
         for the unrolled Cholesky solve), no loops, no slice assignments.
         For a chain the text is that of the chain generator.
     """
-    G = _Gen(order, actuated, parents, swing)
+    G = _Gen(order, actuated, parents, swing, motor_against)
     n = G.n
+    S, Binv = G.motor_matrices()
     check_links(n, "generated kernels")
     src = [
         '"""Generated by underwalk.model.codegen: do not edit (regenerated when stale)."""',
@@ -420,6 +469,10 @@ def generate_source(order: tuple[int, ...], actuated: tuple[bool, ...], parents:
         f"N = {n}",
         f"ORDER = {G.order!r}",
         f"ACTUATED = {tuple(G.act)!r}",
+        "# the motor map: motor angles = MOTOR_S q; motor torques u = MOTOR_INV (B u)[ACTUATED]",
+        f"MOTOR_IDENTITY = {G.identity_motors!r}",
+        f"MOTOR_S = np.array({S.tolist()!r}).reshape({S.shape[0]}, {n})",
+        f"MOTOR_INV = np.array({Binv.tolist()!r}).reshape({Binv.shape[0]}, {Binv.shape[0]})",
     ]
     if not G.is_chain or G.swing != n - 1:
         src += [f"PARENTS = {G.par!r}", f"SWING = {G.swing}"]
@@ -449,7 +502,8 @@ def generate_source(order: tuple[int, ...], actuated: tuple[bool, ...], parents:
     src += _function("mass_bias_into", ["q", "dq", "p", "D", "h"], G.mass_bias_body(), inline=True)
     src += _function("forward_dynamics_into", ["q", "dq", "u", "p", "out"], G.forward_body(), inline=True)
     # the plant's solve when D and h are already evaluated (the controller's): robot coordinates
-    ps = [f"f_{a} = " + (f"u[{G.act.index(a)}] - h[{a}]" if a in G.act else f"-h[{a}]") for a in range(n)]
+    ps = [f"f_{a} = " + (f"{G.tau_theta[G.order[a]]} - h[{a}]" if G.tau_theta[G.order[a]] != "0.0" else f"-h[{a}]")
+          for a in range(n)]
     ps += G.cholesky(lambda i, j: f"D[{i}, {j}]", lambda i: f"f_{i}", "x")
     ps += [f"out[{a}] = x_{a}" for a in range(n)]
     src += _function("plant_solve_into", ["D", "h", "u", "out"], ps, inline=True)
@@ -985,7 +1039,7 @@ def _announce_compiles(name: str, n: int) -> None:
 
 
 def load_kernels(order: tuple[int, ...], actuated: tuple[bool, ...], parents: tuple[int, ...] | None = None,
-                 swing: int | None = None):
+                 swing: int | None = None, motor_against: tuple[int, ...] | None = None):
     """Return the compiled kernel module for a chain or tree structure.
 
     Parameters
@@ -995,6 +1049,8 @@ def load_kernels(order: tuple[int, ...], actuated: tuple[bool, ...], parents: tu
     parents, swing
         A tree's parent table and swing-foot link (:func:`generate_source`);
         default the serial chain.
+    motor_against
+        The motor map (:func:`generate_source`); default every motor on its own joint.
 
     Returns
     -------
@@ -1014,13 +1070,21 @@ def load_kernels(order: tuple[int, ...], actuated: tuple[bool, ...], parents: tu
     n = len(order)
     check_links(n, "generated kernels")
     chain = _is_chain(n, parents, swing)
+    mmap = _has_motor_map(n, parents, motor_against)
+    ag = tuple(int(r) for r in motor_against) if mmap else None
     if not chain:
         parents, swing = tuple(int(p) for p in parents), (n - 1 if swing is None else int(swing))
-        _Gen(order, actuated, parents, swing)        # check the table before anything is hashed or written
-    key = structure_key(order, actuated, None if chain else parents, None if chain else swing)
+    if not chain or mmap:
+        _Gen(order, actuated, parents, swing, ag)    # check the tables before anything is hashed or written
+    key = structure_key(order, actuated, None if chain else parents, None if chain else swing, ag)
     name = f"underwalk_gen_{key}"
     t0 = time.perf_counter()
-    make = (lambda: generate_source(order, actuated)) if chain else (lambda: generate_source(order, actuated, parents, swing))
+    if chain and not mmap:
+        def make():
+            return generate_source(order, actuated)
+    else:
+        def make():
+            return generate_source(order, actuated, parents, swing, ag)
     module, path, generated = _load(name, make)
     if n >= PROGRESS_MIN_LINKS:
         _announce_compiles(name, n)

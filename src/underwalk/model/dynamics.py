@@ -76,16 +76,24 @@ class Model:
         self._p.flags.writeable = False
         from .codegen import load_kernels
 
-        if params.is_chain:
+        ag = params.motor_against if params.has_motor_map else None
+        if params.is_chain and ag is None:
             self.kernels, self.kernel_path, self.generated = load_kernels(coords.order, params.actuated)
         else:
             self.kernels, self.kernel_path, self.generated = load_kernels(coords.order, params.actuated,
-                                                                          params.parents, params.swing)
+                                                                          params.parents, params.swing, ag)
         act = [k for k in range(self.n) if params.actuated[coords.order[k]]]
-        B = np.zeros((self.n, len(act)))
+        # motor angles S q: the rows of params.motor_matrix() (tree coordinates, actuated links in link
+        # order) in robot coordinates, one per actuated robot coordinate in robot order
+        S_tree = params.motor_matrix()
+        links_act = [i for i in range(self.n) if params.actuated[i]]
+        S = np.zeros((len(act), self.n))
         for col, k in enumerate(act):
-            B[k, col] = 1.0
+            S[col] = S_tree[links_act.index(coords.order[k])][list(coords.order)]
+        S.flags.writeable = False
+        B = np.ascontiguousarray(S.T)
         B.flags.writeable = False
+        self._S = S
         self._B = B
         self.actuated_indices = tuple(act)
 
@@ -111,9 +119,11 @@ class Model:
         """The :class:`~underwalk.model.lagrange.SymbolicModel` (derived on first use)."""
         from .lagrange import derive
 
-        if self.params.is_chain:
+        ag = self.params.motor_against if self.params.has_motor_map else None
+        if self.params.is_chain and ag is None:
             return derive(self.coords, self.params.actuated)
-        return derive(self.coords, self.params.actuated, parents=self.params.parents, swing=self.params.swing)
+        return derive(self.coords, self.params.actuated, parents=self.params.parents, swing=self.params.swing,
+                      motor_against=ag)
 
     def with_params(self, params: ChainParams, name: str | None = None) -> Model:
         """Same structure, other parameters: reuses the compiled kernels."""
@@ -121,6 +131,8 @@ class Model:
             raise ParameterError("with_params needs the same number of links and actuation")
         if params.parents != self.params.parents or params.swing != self.params.swing:
             raise ParameterError("with_params needs the same tree (parents and swing link)")
+        if params.motor_against != self.params.motor_against:
+            raise ParameterError("with_params needs the same motor map (motor_against)")
         new = object.__new__(type(self))
         new.__dict__.update(self.__dict__)
         new.__dict__.pop("symbolic", None)
@@ -158,8 +170,22 @@ class Model:
         return self.kernels.gravity_vector(_vec(q, self.n, "q"), self._p)
 
     def input_matrix(self) -> np.ndarray:
-        """B, (n, m): generalized force = B tau (read-only)."""
+        """B, (n, m): generalized force = B tau (read-only).
+
+        Columns of the identity unless a motor pushes against another link than
+        its parent (``ChainParams.motor_against``); always ``B = S^T`` with
+        :meth:`motor_matrix` (virtual work).
+        """
         return self._B
+
+    def motor_matrix(self) -> np.ndarray:
+        """S, (m, n): the motors' angles are ``S q`` and their speeds ``S dq`` (read-only)."""
+        return self._S
+
+    @property
+    def has_motor_map(self) -> bool:
+        """Whether some motor turns more than its own joint coordinate (B is not identity columns)."""
+        return self.params.has_motor_map
 
     def bias(self, q, dq) -> np.ndarray:
         """C(q, dq) dq + G(q), (n,)."""

@@ -241,7 +241,7 @@ EXPAND_MAX_LINKS = 6
 
 
 def derive(coords: Coordinates, actuated: tuple[bool, ...], progress=None, *, parents=None,
-           swing: int | None = None) -> SymbolicModel:
+           swing: int | None = None, motor_against=None) -> SymbolicModel:
     """Derive D, C, G, energies and kinematics for a chain or a tree.
 
     Parameters
@@ -258,6 +258,11 @@ def derive(coords: Coordinates, actuated: tuple[bool, ...], progress=None, *, pa
         default the chain. ``joints`` are then the stance foot followed by the
         distal end of each link (link order), and ``foot`` is the distal end
         of link ``swing`` (default the last).
+    motor_against : tuple of int, optional
+        The link each link's motor pushes against (default: its parent). ``B``
+        is then the Jacobian of the motor angles ``phi_i - phi_r`` (absolute
+        angles, the ground's 0), transposed: virtual work, written here
+        independently of the generated kernels' motor map.
 
     Notes
     -----
@@ -353,7 +358,11 @@ def derive(coords: Coordinates, actuated: tuple[bool, ...], progress=None, *, pa
     act_robot = [k for k in range(n) if actuated[coords.order[k]]]
     B = sp.zeros(n, len(act_robot))
     for col, k in enumerate(act_robot):
-        B[k, col] = 1
+        i = coords.order[k]
+        r = par[i] if motor_against is None else int(motor_against[i])
+        angle = phi[i] - (phi[r] if r >= 0 else 0)
+        for a in range(n):
+            B[a, col] = sp.diff(angle, q[a])
     say("done")
     model = SymbolicModel(q, dq, L, m, c, J, g, D, C, G, K, P, joints, coms_xy, B, coords)
     if swing is not None and swing != n - 1:

@@ -98,6 +98,16 @@ class ChainParams:
     swing : int, optional
         0-based index of the link whose distal end is the swing foot (the
         "free end" of the foot kernels and of the impact). Default ``n - 1``.
+    motor_against : sequence of int, optional
+        0-based index of the link the motor of link ``i`` pushes against
+        (``-1``: the ground). Default: its parent, so that the motor turns the
+        link's own joint coordinate. Another link makes a motor map: RABBIT's
+        swing-hip motor sits between the torso and the swing femur, not between
+        the two femurs the tree joins at the hip. The motor's angle is then
+        ``phi_i - phi_r`` (absolute angles) and its torque acts on every joint
+        coordinate that difference depends on (:meth:`motor_matrix`). Entries
+        of passive links must keep the default. Stored normalized (the full
+        tuple).
     """
 
     links: tuple[Link, ...]
@@ -105,6 +115,7 @@ class ChainParams:
     actuated: tuple[bool, ...] = field(default=())
     parents: tuple[int, ...] = field(default=())
     swing: int | None = None
+    motor_against: tuple[int, ...] = field(default=())
 
     def __post_init__(self) -> None:
         links = tuple(self.links)
@@ -144,6 +155,62 @@ class ChainParams:
         object.__setattr__(self, "links", links)
         object.__setattr__(self, "gravity", g)
         object.__setattr__(self, "actuated", act)
+        ma = tuple(self.motor_against) if len(self.motor_against) else par
+        if len(ma) != n:
+            raise ParameterError(f"motor_against has {len(ma)} entries but there are {n} links")
+        for i, r in enumerate(ma):
+            if isinstance(r, bool) or not isinstance(r, (int, np.integer)) or not -1 <= r < n:
+                raise ParameterError(f"motor_against[{i}] = {r!r}: must be a 0-based link index in 0..{n - 1}"
+                                     " or -1 (the ground)")
+        ma = tuple(int(r) for r in ma)
+        nm = [k.name or f"link {i + 1}" for i, k in enumerate(links)]
+        for i, r in enumerate(ma):
+            if r == par[i]:
+                continue
+            if not act[i]:
+                raise ParameterError(f"motor_against[{i}] = {r}: link {i + 1} ({nm[i]}) has no motor (actuated ="
+                                     " false); a passive link keeps its parent")
+            if r == i:
+                raise ParameterError(f"motor_against[{i}] = {r}: the motor of link {i + 1} ({nm[i]}) cannot push"
+                                     " against its own link")
+        object.__setattr__(self, "motor_against", ma)
+        S = self.motor_matrix()
+        passive = [j for j in range(n) if not act[j]]
+        for j in passive:
+            col = np.flatnonzero(S[:, j])
+            if col.size:
+                i = [k for k in range(n) if act[k]][int(col[0])]
+                raise ParameterError(
+                    f"motor_against[{i}] = {ma[i]}: the motor of link {i + 1} ({nm[i]}) pushing against"
+                    f" {'the ground' if ma[i] < 0 else f'link {ma[i] + 1} ({nm[ma[i]]})'} would also turn the passive"
+                    f" joint of link {j + 1} ({nm[j]}); motors must act between links whose relative angle"
+                    " involves actuated joints only")
+        Sa = S[:, [j for j in range(n) if act[j]]]
+        if Sa.size and abs(np.linalg.det(Sa)) < 0.5:   # entries are 0, +-1: the determinant is an integer
+            raise ParameterError(f"motor_against = {ma}: two motors turn the same relative angle (the motor map"
+                                 " is singular)")
+
+    @property
+    def has_motor_map(self) -> bool:
+        """Whether some motor pushes against another link than its parent (:attr:`motor_against`)."""
+        return self.motor_against != self.parents
+
+    def motor_matrix(self) -> np.ndarray:
+        """``S`` (m, n), motor angles ``= S theta`` (tree coordinates); one row per actuated link, in link order.
+
+        Row ``i``: ``T[i] - T[r]`` with ``T`` the :meth:`ancestor_table` and
+        ``r = motor_against[i]`` (``T[-1] = 0``, the ground); for the default
+        ``r = parents[i]`` it is the unit row ``e_i``. The generalized force of
+        motor torques ``u`` is ``S^T u`` (virtual work: ``u . S dtheta``).
+        """
+        T = self.ancestor_table()
+        rows = []
+        for i in range(self.n):
+            if not self.actuated[i]:
+                continue
+            r = self.motor_against[i]
+            rows.append(T[i] - (T[r] if r >= 0 else 0.0))
+        return np.array(rows, dtype=float).reshape(len(rows), self.n)
 
     @property
     def n(self) -> int:
@@ -203,7 +270,7 @@ class ChainParams:
                     coms: Sequence[float], inertias: Sequence[float],
                     gravity: float = 9.81, actuated: Sequence[bool] | None = None,
                     names: Sequence[str] | None = None, parents: Sequence[int] | None = None,
-                    swing: int | None = None) -> ChainParams:
+                    swing: int | None = None, motor_against: Sequence[int] | None = None) -> ChainParams:
         """Build from per-link arrays; the arrays must all have length n (``parents``, ``swing``: a tree)."""
         arrays = {"lengths": lengths, "masses": masses, "coms": coms, "inertias": inertias}
         sizes = {}
@@ -220,7 +287,8 @@ class ChainParams:
             Link(lengths[i], masses[i], coms[i], inertias[i], names[i]) for i in range(n)
         )
         return cls(links, gravity, tuple(actuated) if actuated is not None else (),
-                   tuple(parents) if parents is not None else (), swing)
+                   tuple(parents) if parents is not None else (), swing,
+                   tuple(motor_against) if motor_against is not None else ())
 
     def table(self) -> str:
         """Plain-text table of the parameters with units (a tree adds the parent of each link, 1-based)."""
@@ -237,4 +305,8 @@ class ChainParams:
         lines.append(f"gravity g = {self.gravity:g} m/s^2 (along -y)")
         if tree:
             lines.append(f"swing foot: distal end of link {self.swing + 1}")
+        for i, r in enumerate(self.motor_against):
+            if r != self.parents[i]:
+                lines.append(f"motor of link {i + 1} pushes against "
+                             + ("the ground" if r < 0 else f"link {r + 1} ({self.links[r].name})"))
         return "\n".join(lines)

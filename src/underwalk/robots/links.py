@@ -13,12 +13,17 @@ link after the one it hangs from)::
     parent = "stance femur"    # the link whose distal end this one hangs from (name or 1-based
                                # index); omitted for the first link (the stance foot's)
     actuated = true            # motor at the proximal joint (default: link 1 passive, the rest actuated)
+    motor_against = "torso"    # the link the motor pushes against (name or 1-based index; default:
+                               # the parent, i.e. the motor turns this link's own joint)
 
 and ``swing = "swing tibia"`` (the link whose distal end is the swing foot;
 default the last link) and ``gravity`` beside ``links``. "Proximal" is the
 end nearer the stance foot *in the tree*: the stance tibia's proximal end is
 the foot, the swing tibia's the knee. ``com_from = "distal"`` lets a data file
 carry a source's number unchanged when the source measures from the other end.
+``motor_against`` makes a motor map: RABBIT's swing-hip motor sits between the
+torso and the swing femur, while the tree joins the swing femur to the stance
+femur (:class:`underwalk.model.params.ChainParams`, ``motor_against``).
 
 Errors name the file and the key path of the bad value
 (``file.toml: robot.links[2].mass = -1: ...``).
@@ -39,7 +44,7 @@ from ..model.params import ChainParams, Link
 __all__ = ["LinkTable", "parse_links", "load_link_file", "data_path", "LINK_KEYS"]
 
 #: keys of one ``[[robot.links]]`` table
-LINK_KEYS = ("name", "length", "mass", "com", "com_from", "inertia", "parent", "actuated", "source")
+LINK_KEYS = ("name", "length", "mass", "com", "com_from", "inertia", "parent", "actuated", "motor_against", "source")
 
 
 @dataclass(frozen=True)
@@ -112,6 +117,7 @@ def parse_links(table: dict, src: str, where: str = "robot") -> LinkTable:
 
     names: list[str] = []
     links, parents, actuated = [], [], []
+    against: list[tuple[int, object, str]] = []          # (link, value, key path), resolved after all names
     for i, d in enumerate(raw):
         w = f"{where}.links[{i}]"
         if not isinstance(d, dict):
@@ -157,6 +163,8 @@ def parse_links(table: dict, src: str, where: str = "robot") -> LinkTable:
         act = d.get("actuated", i > 0)
         if not isinstance(act, bool):
             raise ConfigError(f"{_where(src, w)}.actuated = {V.show(act)}: must be true or false")
+        if "motor_against" in d:
+            against.append((i, d["motor_against"], w))
         names.append(name)
         links.append(Link(length, mass, com, inertia, name))
         parents.append(p)
@@ -183,8 +191,24 @@ def parse_links(table: dict, src: str, where: str = "robot") -> LinkTable:
     for key in ("name", "description", "source"):
         if key in table and not isinstance(table[key], str):
             raise ConfigError(f"{_where(src, where)}.{key} = {V.show(table[key])}: must be a string")
+    motor_against = list(parents)
+    for i, val, w in against:
+        key = f"{_where(src, w)}.motor_against"
+        if isinstance(val, str):
+            if val not in names:
+                raise ConfigError(f"{key} = {val!r}: no link of that name (links: {', '.join(names)})")
+            r = names.index(val)
+        elif isinstance(val, int) and not isinstance(val, bool) and 1 <= val <= len(names):
+            r = val - 1
+        else:
+            raise ConfigError(f"{key} = {V.show(val)}: a link name or a 1-based link index")
+        if r != parents[i] and not actuated[i]:
+            raise ConfigError(f"{key} = {V.show(val)}: {names[i]!r} has no motor (actuated = false)")
+        if r == i:
+            raise ConfigError(f"{key} = {V.show(val)}: a motor cannot push against its own link")
+        motor_against[i] = r
     try:
-        params = ChainParams(tuple(links), gravity, tuple(actuated), tuple(parents), swing)
+        params = ChainParams(tuple(links), gravity, tuple(actuated), tuple(parents), swing, tuple(motor_against))
     except ParameterError as exc:
         raise ConfigError(f"{_where(src, where)}: {exc}") from None
     return LinkTable(params, table.get("name", Path(src).stem if src else "robot"), table.get("description", ""),

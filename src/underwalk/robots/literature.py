@@ -148,7 +148,9 @@ def three_link_walker(params_file: str | Path | None = None) -> TreeWalker:
     stance = Link(r, M, d, inertia, "stance leg")
     swing = Link(r, M, r - d, inertia, "swing leg")
     torso = Link(L, Mt, L, 0.0, "torso")
-    params = ChainParams((stance, swing, torso), g, (False, True, True), (-1, 0, 0), 1)
+    # both hip motors act between the torso and a leg (Grizzle et al. 2001; Westervelt et al. 2007, 3.4):
+    # the swing leg's motor pushes against the torso, not against the stance leg the tree hangs it from
+    params = ChainParams((stance, swing, torso), g, (False, True, True), (-1, 0, 0), 1, (-1, 2, 0))
     model = TreeWalker(params, _coords(params), name="three-link-walker")
     model.point_masses = p
     model.source = p["source"]

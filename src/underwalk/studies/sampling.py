@@ -447,6 +447,8 @@ def link_table(params, name: str = "robot", description: str = "") -> dict:
              "inertia": float(lk.inertia), "actuated": bool(params.actuated[i])}
         if i > 0:
             d["parent"] = int(params.parents[i]) + 1
+        if params.motor_against[i] != params.parents[i]:
+            d["motor_against"] = int(params.motor_against[i]) + 1
         links.append(d)
     out = {"name": name, "gravity": float(params.gravity), "swing": int(params.swing) + 1, "links": links}
     if description:

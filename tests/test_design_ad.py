@@ -256,15 +256,18 @@ def test_solver_is_recorded_and_missing_casadi_is_one_message(tmp_path, capsys, 
 
 
 def test_a_constraint_failing_only_between_nodes_is_named_and_refined():
-    # measured: the CTU's cost-of-transport optimum at 0.3 m/s on 32 nodes dips 58 um under the clearance profile
-    # between the nodes (scaled -0.0058 on the 4x grid) while every constraint holds on the grid
-    kw = dict(speed=0.3, objective="cot", limits=Limits(max_torque=5.0), starts=1, progress=False, solver="ipopt")
-    r = design_gait("four-link-ctu", _refined=True, **kw)           # no retry: the verdict on 32 nodes alone
+    # measured: the CTU's optimum at 0.3 m/s with 2 N m torques on a 16-node grid dips under the clearance profile
+    # near the end of the swing (outside the mid-swing phases where clearance is also imposed on the 4x grid):
+    # scaled -3e-5 on the 4x grid, while every constraint holds on the grid
+    kw = dict(speed=0.3, limits=Limits(max_torque=2.0), starts=1, nodes=16, progress=False, solver="ipopt")
+    r = design_gait("four-link-ctu", refine=0, **kw)                # no retry: the verdict on 16 nodes alone
     assert r.status == "infeasible" and r.blocking == "clearance", r.message
     assert min(r.margins.values()) >= -FEAS_TOL and r.dense_margins["clearance"] < -FEAS_TOL
     assert "fails between its nodes" in r.message
-    r = design_gait("four-link-ctu", **kw)                          # the retry on 64 nodes finds a gait
-    assert r.feasible and r.problem.N == 64 and "failed 'clearance' between the nodes" in r.message
+    r = design_gait("four-link-ctu", **kw)                          # refined on 32 (and 64) nodes: a gait
+    assert r.feasible and r.problem.N in (32, 64), r.message
+    assert "(the 16-node optimum failed 'clearance' between the nodes" in r.message
+    assert f"solved on {r.problem.N} nodes)" in r.message
     assert min(r.dense_margins.values()) >= -FEAS_TOL
 
 

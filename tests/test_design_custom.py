@@ -46,7 +46,8 @@ def _link_table(model, order=None, name="copy") -> str:
     for i in order:
         k = P.links[i]
         out.append(f'[[robot.links]]\nname = "{names[i]}"\nlength = {k.length!r}\nmass = {k.mass!r}\ncom = {k.com!r}\n'
-                   f'inertia = {k.inertia!r}\n' + (f'parent = "{names[P.parents[i]]}"\n' if P.parents[i] >= 0 else ""))
+                   f'inertia = {k.inertia!r}\n' + (f'parent = "{names[P.parents[i]]}"\n' if P.parents[i] >= 0 else "")
+                   + (f'motor_against = "{names[P.motor_against[i]]}"\n' if P.motor_against[i] != P.parents[i] else ""))
     return "\n".join(out)
 
 

@@ -531,9 +531,21 @@ def _build(problem: GaitProblem) -> ADFunctions:
     fv1 = ms.foot_velocity(q_m, d1_m * sgn)
     cons.append(("strike_descending", -(fv1[1] * cg + fv1[0] * sg) / 0.1))
     inner = slice(1, npts - 1)
-    if spec.clearance:
-        prof = lim["clearance"] * 4.0 * ca.DM(s * (1.0 - s))
-        cons.append(("clearance", (height[inner] - prof[inner]) / 0.01))
+    if spec.clearance:       # on the finer clearance grid, its postures from the Bezier curves (problem.py)
+        sc = problem.s_clear
+        Pc = Am @ ca.DM(problem.B0_clear.T)                       # (k, nc)
+        thc = th_p + ca.DM(sc).T * Dth
+        rows = [None] * n
+        for a, jq in enumerate(act):
+            rows[jq] = Pc[a, :]
+        rows[u] = (thc - ca_ @ Pc) / c[u]
+        qc = ca.vertcat(*rows)
+        hcs = []
+        for j in range(sc.size):
+            fc = ms.foot(qc[:, j])
+            hcs.append(fc[1] * cg + fc[0] * sg)
+        prof = lim["clearance"] * 4.0 * ca.DM(sc * (1.0 - sc))
+        cons.append(("clearance", (ca.vertcat(*hcs) - prof) / 0.01))
     else:
         gate = ca.fmax(0.8 * lim["strike_distance"] - ahead[inner], 0.0) ** 2 / 1e-3
         cons.append(("no_early_strike", (height[inner] + gate) / 0.01))

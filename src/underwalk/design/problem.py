@@ -250,6 +250,12 @@ class RobotSpec:
     source: str | None = None
 
 
+#: the clearance constraint's grid is this many times finer than the optimization grid (the 4x check grid)
+#: in mid-swing, the phase interval CLEARANCE_MID (see GaitProblem)
+CLEARANCE_FACTOR = 4
+CLEARANCE_MID = (0.1, 0.9)
+
+
 def chebyshev_nodes(N: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``s_j = (1 - cos(pi j / N)) / 2`` (N+1,), Clenshaw-Curtis weights on [0, 1] and the cumulative matrix.
 
@@ -386,6 +392,17 @@ class GaitProblem:
         self.N = nodes
         self.s, self.w, self.Q = chebyshev_nodes(nodes)
         self.B0, self.B1, self.B2 = _bernstein(self.s, degree)
+        # the swing foot's clearance is a function of the posture alone (kinematics of the Bezier curves):
+        # it is imposed at the optimization grid's interior nodes and, in mid-swing (s in CLEARANCE_MID), at
+        # the nodes of the 4x finer grid the design is checked on (CLEARANCE_FACTOR; they hold the coarser
+        # grid's), so that the foot cannot dip under the profile between the nodes. Not near the ends: there
+        # the Chebyshev nodes are already close (~2e-3 apart at 32 nodes), foot and profile both start from
+        # zero, and many nearly equal rows there stall SLSQP's subproblem.
+        sf = chebyshev_nodes(CLEARANCE_FACTOR * nodes)[0]
+        keep = [j for j in range(1, sf.size - 1)
+                if j % CLEARANCE_FACTOR == 0 or CLEARANCE_MID[0] <= sf[j] <= CLEARANCE_MID[1]]
+        self.s_clear = sf[keep]
+        self.B0_clear = _bernstein(self.s_clear, degree)[0]
         self.Bact = np.asarray(model.input_matrix(), dtype=float)[self.act]
         p = model.p
         self.weight = float(np.sum(p[n:2 * n]) * p[4 * n])
@@ -539,8 +556,17 @@ class GaitProblem:
         cons["strike_descending"] = np.array([-(fv1[1] * cg + fv1[0] * sg)]) / 0.1
         inner = slice(1, s.size - 1)
         if self.spec.clearance:
-            prof = lim.clearance * 4.0 * s * (1.0 - s)
-            cons["clearance"] = (height[inner] - prof[inner]) / 0.01
+            if B is None:          # on the finer clearance grid (its postures from the Bezier curves)
+                sc = self.s_clear
+                Pc = A @ self.B0_clear.T
+                qc = np.empty((n, sc.size))
+                qc[act] = Pc
+                qc[u] = (th_p + sc * Dth - ca @ Pc) / c[u]
+                fc = np.array([kern.foot_position(np.ascontiguousarray(qc[:, j]), par) for j in range(sc.size)]).T
+                hc = fc[1] * cg + fc[0] * sg
+            else:                  # a given (finer) grid: its own interior nodes
+                sc, hc = s[inner], height[inner]
+            cons["clearance"] = (hc - lim.clearance * 4.0 * sc * (1.0 - sc)) / 0.01
         else:
             # straight legs: the foot must be above the ground wherever it is ahead of the strike distance
             # (C1 gate: (0.8 d - ahead)_+^2 / 0.001 lifts the constraint where the foot is behind; it is zero

@@ -468,7 +468,7 @@ def design_gait(robot: str | Path = "compass-gait", *, speed: float, step_length
                 limits: Limits | None = None, degree: int = 5, slope: float = 0.0, c=None, starts: int = 3,
                 max_iter: int = 150, nodes: int = 32, seed: int = 0, progress: bool | None = None,
                 x0=None, objective: str = "torque", motor: Motor | dict | None = None,
-                solver: str | None = None, _refined: int = 0) -> DesignResult:
+                solver: str | None = None, refine: int = MAX_REFINE, _refined: tuple = ()) -> DesignResult:
     """Design a periodic gait: minimize ``J = (1/L) int |tau|^2 dt`` over impact-invariant Bezier constraints.
 
     Parameters
@@ -496,8 +496,10 @@ def design_gait(robot: str | Path = "compass-gait", *, speed: float, step_length
     nodes : int
         Chebyshev intervals of the optimization grid (8..2000). A design that holds on it but fails a
         constraint between its nodes (checked on a 4x finer grid) is solved again, from there, on a grid
-        twice as fine (at most ``MAX_REFINE`` = 2 times); if that fails too the constraint is named as the
+        twice as fine (at most ``refine`` times); if that fails too the constraint is named as the
         blocking one.
+    refine : int
+        How many times such a design is refined (0..4; default ``MAX_REFINE`` = 2).
     seed : int
         Seed of the perturbed starts.
     progress : bool, optional
@@ -531,6 +533,7 @@ def design_gait(robot: str | Path = "compass-gait", *, speed: float, step_length
     V.number(slope, "slope", lo=-0.5, hi=0.5, unit="rad")
     starts = V.integer(starts, "starts", lo=1, hi=20)
     max_iter = V.integer(max_iter, "max_iter", lo=1, hi=2000)
+    refine = V.integer(refine, "refine", lo=0, hi=4)
     limits = limits or Limits()
     for key in ("max_torque", "mu", "min_phase_rate"):
         V.number(getattr(limits, key), key, lo=0.0, lo_open=True)
@@ -623,23 +626,25 @@ def design_gait(robot: str | Path = "compass-gait", *, speed: float, step_length
         blocking = None
         msg = (f"{status}: J = {o.cost:.6g} N^2 m at {o.speed:.4g} m/s, step {o.step_length:.4g} m, period"
                f" {o.period:.4g} s, map slope {o.delta_zero2:.4g}")
+        if _refined:      # (nodes, constraint) of the coarser grids whose optimum failed between their nodes
+            msg += (" (" + "; ".join(f"the {n}-node optimum failed {d!r} between the nodes" for n, d in _refined)
+                    + f": solved on {problem.N} nodes)")
     elif viol <= FEAS_TOL and o.ok:
         # every constraint holds on the grid, but one fails between its nodes (the 4x finer grid): that one is
-        # named (dropping constraints on the grid, as the diagnosis does, cannot tell which). Up to twice
-        # (MAX_REFINE), the design is solved again from this point on a grid twice as fine.
+        # named (dropping constraints on the grid, as the diagnosis does, cannot tell which). Up to ``refine``
+        # times, the design is solved again from this point on a grid twice as fine.
         dname = dname or "fixed_point"
         tried = None
-        if _refined < MAX_REFINE and 2 * problem.N <= 2000:
+        if len(_refined) < refine and 2 * problem.N <= 2000:
             finer = design_gait(robot, speed=speed, step_length=step_length, limits=limits, degree=degree, slope=slope,
                                 c=c, starts=1, max_iter=max_iter, nodes=2 * problem.N, seed=seed, progress=False,
-                                x0=x, objective=objective, motor=motor, solver=solver, _refined=_refined + 1)
+                                x0=x, objective=objective, motor=motor, solver=solver, refine=refine,
+                                _refined=_refined + ((problem.N, dname),))
             finer.starts = records + [dict(r, note=f"refined on {2 * problem.N} nodes: {dname!r} failed between the"
                                            f" {problem.N}-node grid's nodes") for r in finer.starts]
             finer.solve_time_s += elapsed
             finer.iterations += total_iter
             if finer.feasible:
-                finer.message += (f" (on {2 * problem.N} nodes: the {problem.N}-node optimum failed {dname!r} between"
-                                  " the nodes)")
                 return finer
             tried = finer
         status, blocking = "infeasible", dname
@@ -649,7 +654,7 @@ def design_gait(robot: str | Path = "compass-gait", *, speed: float, step_length
             msg += f"; solved again on {tried.problem.N} nodes from there: {tried.message}"
             records = tried.starts
             total_iter, elapsed = tried.iterations, tried.solve_time_s
-        elif _refined < MAX_REFINE:
+        elif len(_refined) < refine:
             msg += f"; try nodes={2 * problem.N} (--nodes)"
     else:
         status = "infeasible"

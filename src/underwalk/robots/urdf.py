@@ -28,7 +28,10 @@ are distances between joint points (a free end: the far end of the link's
 visual cylinder or its massless fixed child). Coordinates are underwalk's
 tree coordinates, not the URDF's joint angles (they differ by constant
 offsets and, for links walked backwards, by sign); every joint but the
-stance foot's is actuated.
+stance foot's is actuated. The motors are the URDF's joints: where the
+re-rooted tree hangs a link from another link than its URDF joint's partner
+(RABBIT's swing femur hangs from the stance femur, its joint is on the
+torso), the motor pushes against the partner (``motor_against``).
 
 Safety: the file is read with the ``file_bytes`` bound of
 :mod:`underwalk.limits`; a ``<!DOCTYPE`` or ``<!ENTITY`` anywhere is refused
@@ -263,6 +266,7 @@ def parse_urdf(text: str, src: str = "<urdf>", *, stance: str | None = None, swi
 
     # pass 1: walk from the stance foot; each link: entry point E, distal point D, attachments
     geo, wparent = {}, {stance: None}
+    partner: dict = {}          # the link at the other side of the URDF joint a link was reached through
     foot_entry = free_end(stance, info[stance]["joints"][0][2])
     todo = [(stance, foot_entry, "")]
     visited = set()
@@ -300,6 +304,7 @@ def parse_urdf(text: str, src: str = "<urdf>", *, stance: str | None = None, swi
             if at_entry and wparent[nm] is None:
                 raise ConfigError(f"{src}: <joint name={j!r}> sits at the stance foot: nothing may hang from the foot")
             wparent[o] = wparent[nm] if at_entry else nm
+            partner[o] = nm     # the URDF joint's motor pushes against nm, wherever the tree hangs o
             # the child's entry point, in its own frame: 0 if it is the URDF child of this joint, else its origin
             ce = next(p2 for j2, _o2, p2 in info[o]["joints"] if j2 == j)
             todo.append((o, ce, j))
@@ -318,15 +323,16 @@ def parse_urdf(text: str, src: str = "<urdf>", *, stance: str | None = None, swi
         order.append(nm)
         stack.extend(sorted(kids[nm], key=lambda k: (k in on_path, -list(info).index(k))))
     index = {nm: i for i, nm in enumerate(order)}
-    out_links, parents, urdf_links = [], [], []
+    out_links, parents, urdf_links, against = [], [], [], []
     for nm in order:
         length, com, inertia, mass, rev, via = geo[nm]
         out_links.append(Link(length, mass, com, inertia, nm))
         parents.append(-1 if wparent[nm] is None else index[wparent[nm]])
+        against.append(-1 if wparent[nm] is None else index[partner[nm]])
         urdf_links.append(UrdfLink(nm, rev, via))
     try:
         params = ChainParams(tuple(out_links), gravity, (False,) + (True,) * (len(order) - 1), tuple(parents),
-                             index[swing])
+                             index[swing], tuple(against))
     except ParameterError as exc:
         raise ConfigError(f"{src}: {exc}") from None
     name = root.get("name") or Path(src).stem

@@ -71,8 +71,8 @@ def test_fixed_point_exists_and_is_stable_like_the_papers(rabbit):
     assert 0.0 < o.delta_zero2 < 1.0
     assert ours["zeta_star"] > ours["zeta_bound"]
     # not a tolerance of the method: the paper's gait is another local optimum (their solver DIRCOL, their
-    # constraint set not ours), so only "the same kind of gait" is checked: measured 0.557 against 0.638 and
-    # 1093 against 979 (13 % and 12 %); the bounds (25 %) say "the same order", no more
+    # constraint set not ours), so only "the same kind of gait" is checked: measured 0.563 against 0.638,
+    # 1083 against 979 and 450 against 408 (12 %, 11 %, 10 %); the bounds (25 %) say "the same order", no more
     assert o.delta_zero2 == pytest.approx(PAPER["delta_zero2"], rel=0.25)
     assert ours["zeta_star"] == pytest.approx(PAPER["zeta_star"], rel=0.25)
     assert ours["zeta_bound"] == pytest.approx(PAPER["zeta_bound"], rel=0.25)

@@ -68,7 +68,8 @@ def _run(args) -> int:
                 "actuated": [exp.coordinates[i] for i in exp.actuated], "phase": list(exp.phase),
                 "domain": list(exp.domain), "theta_range": list(exp.theta_range), "singular_tol": exp.singular_tol,
                 "max_torque": None if exp.max_torque is None else list(exp.max_torque),
-                "gains": {"k1": list(gains.k1), "k2": list(gains.k2)}}
+                "gains": {"k1": list(gains.k1), "k2": list(gains.k2)},
+                "input_matrix": model.input_matrix().tolist()}
         print(json.dumps(info))
         return 0
     names = exp.coordinates
@@ -78,6 +79,12 @@ def _run(args) -> int:
           f" tau for {', '.join(names[i] for i in exp.actuated)}")
     print(f"  phase theta = {theta}, accepted in [{exp.theta_range[0]:.6g}, {exp.theta_range[1]:.6g}] rad"
           f" (domain [{exp.domain[0]:.6g}, {exp.domain[1]:.6g}] + margin {margin:g})")
+    if model.has_motor_map:
+        P = model.params
+        moved = [f"{names[k]}'s against {P.links[P.motor_against[model.coords.order[k]]].name}"
+                 for k in model.actuated_indices
+                 if P.motor_against[model.coords.order[k]] != P.parents[model.coords.order[k]]]
+        print(f"  motors: {', '.join(moved)} (motor map: tau = uw_motor_inv (D ddq + h)[q_a])")
     return _print_files(exp)
 
 

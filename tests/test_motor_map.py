@@ -245,3 +245,16 @@ def test_c_export_returns_motor_torques(three, tmp_path):
         worst = max(worst, float(np.max(np.abs(tau - ref)) / max(1.0, np.max(np.abs(ref)))))
     # the same formulas in another order of operations (tests/test_export.py: ~1e-14 measured)
     assert worst <= 1e-12, worst
+
+
+def test_a_materialized_robot_keeps_its_motor_map():
+    # sweeps over robot values (--set robot.links[...]) write the robot out as a link table and read it back
+    from underwalk.robots.links import parse_links
+    from underwalk.studies.sampling import link_table, materialize_robot
+
+    for name in ("rabbit", "three-link-walker"):
+        model = robots.get(name)
+        back = parse_links(link_table(model.params, name), "<memory>").params
+        assert back.motor_against == model.params.motor_against and back.has_motor_map
+    table = materialize_robot({"scenario": {"robot": "rabbit"}})["robot"]
+    assert parse_links(table, "<memory>").params.motor_against == robots.get("rabbit").params.motor_against

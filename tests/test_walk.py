@@ -18,6 +18,7 @@ from compass_gait_reference import CompassGait
 import underwalk as uw
 from underwalk import constraints as C
 from underwalk.control import Passive, PythonController, VirtualConstraintController
+from underwalk.control.actuators import HeldTorque
 from underwalk.hybrid import PhaseSimulator, Settings
 from underwalk.hybrid.walk import Walker, walk
 from underwalk.model import contact
@@ -46,8 +47,11 @@ def _ref_to_chain(x):
 
 def test_passive_swing_conserves_energy(ctu):
     # no guards, zero torque: K + P is a first integral; rtol = atol = 1e-11 bounds the drift over 0.5 s
-    # to about 1e-8 of the energy scale (RK45 error per unit time ~ tol, no systematic growth over 300 steps)
-    ph = PhaseSimulator(ctu, Passive(ctu), [], Settings(rtol=1e-11, atol=1e-11, max_step=2e-3))
+    # to about 1e-8 of the energy scale (RK45 error per unit time ~ tol, no systematic growth over 300 steps).
+    # The zero torque is the sampled loop's held torque at zero (a lossless actuator): the same compiled
+    # integrator and 4-link model as Passive(ctu), bit for bit, in a kernel the sampled-loop tests compile
+    # anyway; Passive's own (model-independent) template walks the compass gait below
+    ph = PhaseSimulator(ctu, HeldTorque(ctu), [], Settings(rtol=1e-11, atol=1e-11, max_step=2e-3))
     q0 = np.array([0.2, 2.9, -0.3, 0.4])
     dq0 = np.array([1.0, -2.0, 0.5, 1.5])
     run = ph.run(q0, dq0, 0.5)
@@ -348,7 +352,7 @@ def test_a_foot_on_the_ground_at_the_start_is_not_a_scuff(ctu):
     from underwalk.hybrid import Guard
 
     scuff = [Guard("scuff", "foot_height", -1, "stop", "scuff", 0.0, "behind", 0.05, at_start=2)]
-    ph = PhaseSimulator(ctu, Passive(ctu), scuff, Settings())
+    ph = PhaseSimulator(ctu, HeldTorque(ctu), scuff, Settings())      # zero torque (see the energy test)
     q = np.array([-0.1136, 3.5555, -0.1974, 0.2026])
     for depth, expect in ((1e-13, "time_limit"), (1e-6, "scuff")):
         # lower the whole robot's swing foot by moving the stance angle a little: find q1 with foot height -depth

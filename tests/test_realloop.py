@@ -265,6 +265,18 @@ def test_perturbed_plant():
     assert not np.array_equal(perturbed_plant(ctu, 0.05, 4).p, p1.p)
     with pytest.raises(ParameterError, match="plant_error"):
         perturbed_plant(ctu, 1.5)
+    # a tree: the legs (the path from foot to foot) stay mirror images, the torso gets its own error, and the
+    # tree, actuation and motor map are kept
+    for name in ("rabbit", "three-link-walker"):
+        m = uw.robots.get(name)
+        p = perturbed_plant(m, 0.05, 3)
+        assert contact.is_symmetric(p), name
+        P, P0 = p.params, m.params
+        assert (P.parents, P.swing, P.actuated, P.motor_against) == (P0.parents, P0.swing, P0.actuated, P0.motor_against)
+        assert np.array_equal(p.input_matrix(), m.input_matrix())
+        off = sorted(set(range(P.n)) - set(P.path()))
+        assert off and all(P.links[j] != P0.links[j] for j in off)
+        assert all(abs(P.links[j].mass / P0.links[j].mass - 1) <= 0.05 * (1 + 1e-12) for j in range(P.n))
 
 
 def test_bad_settings_are_named():

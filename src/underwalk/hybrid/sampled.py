@@ -339,11 +339,14 @@ def perturbed_plant(model, tol: float, seed: int | None = None, name: str | None
 
     Length, mass, centre of mass and inertia of every link get their own ``eps``
     (numpy ``Generator(PCG64(seed))``; ``tol = 0`` returns ``model`` itself).
-    The walker stays symmetric (the legs swap at each impact): link ``i`` and
-    link ``n + 1 - i`` are the same part and get the same error (link
-    ``n + 1 - i`` is link ``i`` read from its other end); a middle link (odd n)
-    keeps its centre of mass at mid-length. The centre of mass is clipped to the
-    link. Gravity and actuation are unchanged.
+    The walker stays symmetric (the legs swap at each impact): on the path from
+    the stance foot to the swing foot (a chain: every link), the ``i``-th link
+    and the ``i``-th from the end are the same part and get the same error (the
+    second is the first read from its other end); a middle link (odd path)
+    keeps its centre of mass at mid-length. Links off the path (a torso) get
+    errors of their own, drawn after the path's. The centre of mass is clipped
+    to the link. Gravity, the tree, the actuation and the motor map are
+    unchanged.
     """
     from ..model.params import Link
 
@@ -353,17 +356,24 @@ def perturbed_plant(model, tol: float, seed: int | None = None, name: str | None
         return model
     rng = np.random.default_rng(seed)
     links = list(model.params.links)
-    n = len(links)
+    path = list(model.params.path())
+    n = len(path)
     new = list(links)
     for i in range((n + 1) // 2):
-        lk = links[i]
+        j, k = path[i], path[n - 1 - i]
+        lk = links[j]
         e = rng.uniform(-tol, tol, 4)
         L = lk.length * (1 + e[0])
-        com = L / 2 if i == n - 1 - i else min(max(lk.com * (1 + e[2]), 0.0), L)
+        com = L / 2 if j == k else min(max(lk.com * (1 + e[2]), 0.0), L)
         a = Link(L, lk.mass * (1 + e[1]), com, lk.inertia * (1 + e[3]), lk.name)
-        new[i] = a
-        if n - 1 - i != i:
-            new[n - 1 - i] = a.reversed(links[n - 1 - i].name)
+        new[j] = a
+        if k != j:
+            new[k] = a.reversed(links[k].name)
+    for j in sorted(set(range(len(links))) - set(path)):
+        lk = links[j]
+        e = rng.uniform(-tol, tol, 4)
+        L = lk.length * (1 + e[0])
+        new[j] = Link(L, lk.mass * (1 + e[1]), min(max(lk.com * (1 + e[2]), 0.0), L), lk.inertia * (1 + e[3]), lk.name)
     params = replace(model.params, links=tuple(new))     # the same tree, actuation and motor map
     return model.with_params(params, name or f"{model.name} (perturbed {tol:g}, seed {seed})")
 

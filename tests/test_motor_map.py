@@ -258,3 +258,37 @@ def test_a_materialized_robot_keeps_its_motor_map():
         assert back.motor_against == model.params.motor_against and back.has_motor_map
     table = materialize_robot({"scenario": {"robot": "rabbit"}})["robot"]
     assert parse_links(table, "<memory>").params.motor_against == robots.get("rabbit").params.motor_against
+
+
+def test_fuzz_motor_against_values():
+    """Any value of motor_against on any link loads or gets one ConfigError naming the key (never another error)."""
+    import tomllib
+
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    from underwalk.robots.links import parse_links
+
+    base = tomllib.loads(data_path("rabbit.toml").read_text())["robot"]
+    names = [d["name"] for d in base["links"]]
+    value = st.one_of(st.sampled_from(names), st.text(max_size=8), st.integers(-3, 8), st.booleans(),
+                      st.floats(allow_nan=True), st.lists(st.integers(0, 5), max_size=2), st.none())
+
+    @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+    @given(st.lists(st.tuples(st.integers(0, len(names) - 1), value), min_size=1, max_size=3))
+    def check(edits):
+        table = {**base, "links": [dict(d) for d in base["links"]]}
+        for i, v in edits:
+            if v is None:
+                table["links"][i].pop("motor_against", None)
+            else:
+                table["links"][i]["motor_against"] = v
+        try:
+            params = parse_links(table, "fuzz.toml").params
+        except ConfigError as exc:
+            assert "fuzz.toml" in str(exc) and "motor_against" in str(exc), str(exc)
+            return
+        S = params.motor_matrix()
+        assert S.shape == (4, 5) and abs(np.linalg.det(S[:, 1:])) >= 0.5
+
+    check()

@@ -36,7 +36,8 @@ Along the orbit ``dtheta = sqrt(2 z)``, ``ddtheta = -(beta dtheta^2 + gamma) / a
 from Newton on the centre of mass (:func:`~underwalk.model.contact.ground_reaction_along`),
 the step time ``T = int dtheta / dtheta_dot`` and the cost
 ``J = (1 / L) int |tau|^2 dt`` [N^2 m] (WGK 2003, eq. (73)); or (``objective="cot"``) the mechanical
-cost of transport ``int sum_a |tau_a dq_a| dt / (M g L)``, ``|P|`` smoothed as ``sqrt(P^2 + (0.01 W)^2)``;
+cost of transport ``int sum_a |tau_a w_a| dt / (M g L)`` (``w = S dq``, the motors' speeds), ``|P|`` smoothed as
+``sqrt(P^2 + (0.01 W)^2)``;
 or (``objective="electrical"``, a :class:`Motor` per joint) the electrical cost of transport
 ``int sum_a max(0, P_a) dt / (M g L)`` of DC gear-motors, ``P_a = tau_a omega_a + R_a (tau_a / (G_a k_t,a))^2``
 (the armature equation ``v = R i + k_e omega_m`` times ``i = tau / (G k_t)``, ``k_e = k_t`` in SI units, an
@@ -526,7 +527,7 @@ class GaitProblem:
         L = float(ahead[-1])
         speed = L / T if T > 0 else 0.0
         cost = float(w @ (np.sum(tau ** 2, axis=0) * dtds)) / L if L > 0 else math.inf
-        # mechanical cost of transport int sum |tau_a dq_a| dt / (M g L), |P| smoothed as sqrt(P^2 + (0.01 W)^2)
+        # mechanical cost of transport int sum |tau_a w_a| dt / (M g L), |P| smoothed as sqrt(P^2 + (0.01 W)^2)
         power = tau * (self.B.T @ dq if self.motor_map else dq[act])     # motor torque times motor speed
         cot = float(w @ (np.sum(np.sqrt(power ** 2 + 1e-4), axis=0) * dtds)) / (self.weight * L) if L > 0 \
             else math.inf

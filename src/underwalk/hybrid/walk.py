@@ -58,7 +58,8 @@ class WalkStep:
     peak_torque : ndarray (m,)
         max |tau| per actuated joint [N m].
     work : float
-        Integral of sum |tau_a dq_a| over the step [J] (positive and negative work alike).
+        Integral of sum |tau_a w_a| over the step [J], ``w = S dq`` the motors' speeds (positive and
+        negative work alike).
     cost_of_transport : float
         work / (M g step_length) (dimensionless; nan without a step length).
     min_normal_force, max_friction_ratio : float

@@ -7,7 +7,8 @@ module-scoped fixtures are built once, and the two workers share the generated-c
 (``$UNDERWALK_CACHE_DIR``; writes there are atomic, numba's staleness stamp is a content hash).
 Two, not one per core: CI has two cores, and each worker already runs numba's threads and, in the
 cluster tests, Dask worker processes of its own. A single file (or test) runs in this process as
-before; ``-n 0`` or ``-p no:xdist`` runs everything in this process; ``-n N`` chooses N workers.
+before, and so does a run with ``--pdb``, ``--trace`` or ``-s``; ``-n 0`` or ``-p no:xdist`` runs
+everything in this process; ``-n N`` chooses N workers.
 """
 
 import os
@@ -43,8 +44,10 @@ def pytest_cmdline_main(config):
     opt = config.option
     if not config.pluginmanager.hasplugin("xdist") or hasattr(config, "workerinput"):
         return None                 # xdist absent or disabled (-p no:xdist), or this is a worker
-    if getattr(opt, "numprocesses", None) is not None or getattr(opt, "dist", "no") != "no" or opt.usepdb:
-        return None                 # the developer chose (-n, --dist), or a debugger needs this process
+    if getattr(opt, "numprocesses", None) is not None or getattr(opt, "dist", "no") != "no":
+        return None                 # the developer chose (-n, --dist)
+    if opt.usepdb or getattr(opt, "trace", False) or opt.capture == "no":
+        return None                 # a debugger, or -s (output as it comes), needs this process
     if opt.collectonly or _one_file(config.args):
         return None
     n = min(DEFAULT_WORKERS, _usable_cores())

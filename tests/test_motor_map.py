@@ -118,36 +118,39 @@ def test_link_file_messages(tmp_path):
 
 def test_closed_loop_motion_does_not_depend_on_the_motor_map(three):
     """Feedback linearization enforces the same outputs whatever the input matrix (B[act] invertible): the
-    motion is the same, only the torques differ, by u = B[act]^-1 Q."""
+    closed loop's vector field is the same, only the torques differ, by u = B[act]^-1 Q. Checked state by
+    state against the same robot with its motors on the tree's joints (its controller alone is compiled,
+    not a second simulator), then along a simulated step of the robot with its map."""
     sc = load_scenario("three-link-walker")
     cs = sc.constraints()
     twin = _twin(three)
     assert not twin.has_motor_map
-    q0, dq0 = (np.array(v, dtype=float) for v in (sc.data["initial"]["q"], sc.data["initial"]["dq"]))
-    guards = [Guard("phase_end", "phase", +1, "stop", "phase_end", math.pi / 8)]
-    settings = Settings(rtol=1e-10, atol=1e-10, max_step=0.01)
-    runs = {}
-    for model in (three, twin):
-        ctrl = VirtualConstraintController(model, cs, Gains.poles(20.0, 1.0, 2))
-        runs[model.name] = (ctrl, PhaseSimulator(model, ctrl, guards, settings).run(q0, dq0, 2.0))
-    (c_map, r_map), (c_id, r_id) = runs[three.name], runs[twin.name]
-    assert r_map.status == r_id.status == "phase_end"
-    # the same ODE solved to rtol 1e-10 twice; the plants differ in the last bits of B (B^-1 Q): the step
-    # sizes may differ at round-off, so the states agree to the integration error, not bit for bit
-    np.testing.assert_allclose(r_map.x[:, -1], r_id.x[:, -1], rtol=0, atol=1e-7)
-    assert r_map.t[-1] == pytest.approx(r_id.t[-1], abs=1e-7)
-    # at the same states the torques map exactly: Q = B[act] u (entries 0, +-1: one rounding per sum)
+    gains = Gains.poles(20.0, 1.0, 2)
+    c_map = VirtualConstraintController(three, cs, gains)
+    c_id = VirtualConstraintController(twin, cs, gains)
     Bact = three.input_matrix()[list(three.actuated_indices)]
     np.testing.assert_array_equal(Bact, np.array([[1.0, 0.0], [-1.0, 1.0]]))
-    for j in range(0, r_map.t.size, max(1, r_map.t.size // 25)):
-        q, dq = r_map.x[:3, j], r_map.x[3:, j]
-        u, Q = c_map(r_map.t[j], q, dq), c_id(r_map.t[j], q, dq)
+    rng = np.random.default_rng(11)
+    q0 = np.array(sc.data["initial"]["q"], dtype=float)
+    for _ in range(200):
+        q = q0.copy()
+        q[0] = rng.uniform(-0.4, 0.4)
+        q[1:] = [phi(q[0]) for _, phi in cs.items()] + rng.normal(0, 0.05, 2)
+        dq = rng.uniform(-2, 2, 3)
+        u, Q = c_map(0.0, q, dq), c_id(0.0, q, dq)
+        # the torques map exactly: Q = B[act] u (entries 0, +-1: one rounding per sum)
         np.testing.assert_allclose(Bact @ u, Q, rtol=1e-13, atol=1e-13 * np.abs(Q).max())
-    # the stored torques are motor torques: the plant's accelerations are those of B u
-    j = r_map.t.size // 2
-    q, dq = r_map.x[:3, j], r_map.x[3:, j]
-    np.testing.assert_allclose(three.forward_dynamics(q, dq, r_map.tau[:, j]),
-                               twin.forward_dynamics(q, dq, Bact @ r_map.tau[:, j]), rtol=1e-12, atol=1e-12)
+        # the same accelerations (through each model's own Cholesky solve; cond(D) ~ 10: 1e-12 of |ddq|)
+        a_map, a_id = three.forward_dynamics(q, dq, u), twin.forward_dynamics(q, dq, Q)
+        np.testing.assert_allclose(a_map, a_id, rtol=0, atol=1e-12 * max(1.0, np.abs(a_id).max()))
+    # along a step of the robot with its map, the stored torques are the controller's motor torques
+    guards = [Guard("phase_end", "phase", +1, "stop", "phase_end", math.pi / 8)]
+    dq0 = np.array(sc.data["initial"]["dq"], dtype=float)
+    run = PhaseSimulator(three, c_map, guards, Settings(rtol=1e-10, atol=1e-10, max_step=0.01)).run(q0, dq0, 2.0)
+    assert run.status == "phase_end"
+    for j in range(0, run.t.size, max(1, run.t.size // 25)):
+        ref = c_map(run.t[j], run.x[:3, j], run.x[3:, j])
+        np.testing.assert_allclose(run.tau[:, j], ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
 
 
 def test_friction_and_rotor_inertia_act_on_the_motor_speeds(three):

@@ -260,14 +260,20 @@ def test_walkers_with_a_torso_are_designed_and_walk(robot, kw):
     assert rm.status == "ok" and max(rm.invariance_error) <= 1e-12, rm.message
     assert rm.slope == pytest.approx(r.orbit.delta_zero2, rel=1e-9)
     ctl = VirtualConstraintController(p.model, r.constraint_set(), Gains.poles(40.0, 1.0, k=p.k), phase=p.c)
-    # check_stance=False: hybrid.walk's stance ground-reaction check is chain-only (on these trees it disagrees with
-    # model.contact.ground_reaction, which the design's forces match, see the controller/Newton test above)
+    # the walk checks the stance ground reaction (normal force > 0, friction ratio <= the design's mu) at every
+    # stored point: lift_off or slip would end it
     wk = Walker(p.model, ctl, StopRule(strike_distance=p.limits.strike_distance, scuff="ignore", q1_reverse=False),
-                Settings(rtol=1e-10, atol=1e-10, max_step=5e-3), t_max=3.0, check_stance=False)
+                Settings(rtol=1e-10, atol=1e-10, max_step=5e-3), t_max=3.0, mu=p.limits.mu)
     q0, dq0 = r.fixed_point()
     w = wk.run(q0, dq0, 10)
     assert w.status == "completed", w.message
     s = w.steps[0]
+    # the walk's stance forces are the design's: its smallest normal force and largest friction ratio over the
+    # step agree with the designed orbit's (Newton on the same states; the orbit is on a 257-node grid, the walk
+    # on its integration points: 1 % of the values)
+    Fn, Ft = od.force[1], od.force[0]
+    assert s.min_normal_force == pytest.approx(float(Fn.min()), rel=1e-2)
+    assert s.max_friction_ratio == pytest.approx(float(np.max(np.abs(Ft / Fn))), rel=1e-2)
     # as for the compass gait: integration at rtol 1e-10 over one step, 100x headroom
     assert np.max(np.abs(np.r_[s.post_impact_q, s.post_impact_dq] - np.r_[q0, dq0])) <= 1e-8
     assert s.speed == pytest.approx(kw["speed"], rel=1e-7)

@@ -213,8 +213,9 @@ def test_ipopt_design_is_periodic_dense_feasible_and_slsqps_optimum(robot, desig
     assert res.orbit.cost == pytest.approx(ref.orbit.cost, rel=SAME_OPTIMUM_RTOL)
     p = res.problem
     ctl = VirtualConstraintController(p.model, res.constraint_set(), Gains.poles(40.0, 1.0, k=p.k), phase=p.c)
+    # the walk checks the stance forces too (lift-off, slip at the design's mu)
     wk = Walker(p.model, ctl, StopRule(strike_distance=p.limits.strike_distance, scuff="ignore", q1_reverse=False),
-                Settings(rtol=1e-10, atol=1e-10, max_step=5e-3), slope=p.targets.slope, t_max=3.0, check_stance=False)
+                Settings(rtol=1e-10, atol=1e-10, max_step=5e-3), slope=p.targets.slope, t_max=3.0, mu=p.limits.mu)
     q0, dq0 = res.fixed_point()
     step = wk.run(q0, dq0, 1).steps[0]
     assert step.status == "foot_strike"

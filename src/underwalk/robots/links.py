@@ -74,6 +74,17 @@ def _where(src: str, key: str) -> str:
     return f"{src}: {key}" if src else key
 
 
+def _link_index(val, names: list[str], key: str) -> int:
+    """0-based index of the link ``val`` names (a link name or a 1-based index); ``key`` for the message."""
+    if isinstance(val, str):
+        if val not in names:
+            raise ConfigError(f"{key} = {val!r}: no link of that name (links: {', '.join(names)})")
+        return names.index(val)
+    if isinstance(val, int) and not isinstance(val, bool) and 1 <= val <= len(names):
+        return val - 1
+    raise ConfigError(f"{key} = {V.show(val)}: a link name or a 1-based link index")
+
+
 def parse_links(table: dict, src: str, where: str = "robot") -> LinkTable:
     """Check a link table (a parsed TOML table with ``links``, optional ``swing``, ``gravity``, ``name``).
 
@@ -169,15 +180,7 @@ def parse_links(table: dict, src: str, where: str = "robot") -> LinkTable:
         links.append(Link(length, mass, com, inertia, name))
         parents.append(p)
         actuated.append(act)
-    sw = table.get("swing", names[-1])
-    if isinstance(sw, str):
-        if sw not in names:
-            raise ConfigError(f"{_where(src, where)}.swing = {sw!r}: no link of that name (links: {', '.join(names)})")
-        swing = names.index(sw)
-    elif isinstance(sw, int) and not isinstance(sw, bool) and 1 <= sw <= len(names):
-        swing = sw - 1
-    else:
-        raise ConfigError(f"{_where(src, where)}.swing = {V.show(sw)}: a link name or a 1-based link index")
+    swing = _link_index(table.get("swing", names[-1]), names, f"{_where(src, where)}.swing")
     gravity = num(table, "gravity", where, lo=0.0, unit="m/s^2") if "gravity" in table else 9.81
     acts = table.get("actuators", {})
     if not isinstance(acts, dict):
@@ -194,14 +197,7 @@ def parse_links(table: dict, src: str, where: str = "robot") -> LinkTable:
     motor_against = list(parents)
     for i, val, w in against:
         key = f"{_where(src, w)}.motor_against"
-        if isinstance(val, str):
-            if val not in names:
-                raise ConfigError(f"{key} = {val!r}: no link of that name (links: {', '.join(names)})")
-            r = names.index(val)
-        elif isinstance(val, int) and not isinstance(val, bool) and 1 <= val <= len(names):
-            r = val - 1
-        else:
-            raise ConfigError(f"{key} = {V.show(val)}: a link name or a 1-based link index")
+        r = _link_index(val, names, key)
         if r != parents[i] and not actuated[i]:
             raise ConfigError(f"{key} = {V.show(val)}: {names[i]!r} has no motor (actuated = false)")
         if r == i:

@@ -113,3 +113,27 @@ def test_a_start_below_hip_min_is_a_fall_at_once_in_both_paths():
     res = run_batch(sc, [point, {"stop.hip_min": 0.3}])
     assert list(res.status) == ["fall", "foot_strike"]
     _check_equal(res, 0, single)
+
+
+def test_every_run_is_done_once_whatever_the_thread_count():
+    # simulate_batch deals the runs to the threads in turn (thread w runs w, w + T, ...): with one
+    # thread, with two, with fewer runs than threads and a count that is not a multiple of T, every
+    # run is filled with its own numbers (a run dealt to no thread would keep status 0, "running")
+    import numba
+
+    sc = load_scenario("thesis-lagrange4")
+    points = [{"dq1": d, "gain": g} for g in (100.0, 1000.0) for d in (0.7, 1.3, 1.8)][:5]
+    ref = run_batch(sc, points)
+    assert set(ref.status) == {"foot_strike"}
+    old = numba.get_num_threads()
+    try:
+        for threads in sorted({1, min(2, numba.config.NUMBA_NUM_THREADS)}):
+            numba.set_num_threads(threads)
+            for pts in (points, points[:1]):
+                res = run_batch(sc, pts)
+                for r in range(len(pts)):
+                    assert res.status[r] == ref.status[r]
+                    assert np.array_equal(res.x_end[r], ref.x_end[r])
+                    assert res.nfev[r] == ref.nfev[r]
+    finally:
+        numba.set_num_threads(old)

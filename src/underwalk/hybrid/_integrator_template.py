@@ -816,13 +816,22 @@ def _batch_one(r, method, X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_poin
 
 @njit(cache=True, error_model="numpy", parallel=True)
 def simulate_batch(method, X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_points, max_events, ev_scuff,
-                   OI, OF, XE, PT, PV, FE, SC):
+                   OI, OF, XE, PT, PV, FE, SC, T):
     """R runs of this module's phase in parallel (one numba thread per core), each as :func:`simulate`
     and the metrics of a single run: X0 (R, 2N) starts, S (R, BS_SIZE) settings, PP (R, P) plant
     parameters, SAME (R,) bool, CDS a typed list of R controller data, C (R, N) phase weights,
     G (R, 2) ground, GP (R, G, 2) guard parameters, TGT (R, N) targets. Outputs (filled): OI, OF,
     XE (R, 2N) final states, PT (R, m) peak |torque|, PV (R, N) peak |velocity|, FE (R, k) final
-    outputs, SC (R, w) scuff times (nan-padded by the caller); ev_scuff is the scuff's event code."""
-    for r in prange(X0.shape[0]):
-        _batch_one(r, method, X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_points, max_events, ev_scuff,
-                   OI, OF, XE, PT, PV, FE, SC)
+    outputs, SC (R, w) scuff times (nan-padded by the caller); ev_scuff is the scuff's event code.
+    T: numba's thread count (``numba.get_num_threads()``; read inside, it would keep the function
+    out of numba's cache).
+
+    The runs are dealt to the threads in turn (thread w runs w, w + T, w + 2T, ...): numba splits a
+    prange into one contiguous block per thread whatever ``parallel_chunksize`` says (its OpenMP and
+    workqueue layers ignore it, numba issue #8284), and a study's runs cost alike only where they are
+    neighbours: a grid of gain 100, then gain 1000, put every slow run on one thread."""
+    R = X0.shape[0]
+    for w in prange(T):
+        for r in range(np.int64(w), R, T):
+            _batch_one(r, method, X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_points, max_events, ev_scuff,
+                       OI, OF, XE, PT, PV, FE, SC)

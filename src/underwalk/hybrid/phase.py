@@ -298,16 +298,16 @@ def run_phase_batch(phases, x0, t_max, *, t0: float = 0.0, strike_distance=0.05,
     method = M.M_DP5 if first.settings.integrator == "DP5" else M.M_DOP853
     import warnings
 
-    from numba import parallel_chunksize
+    from numba import get_num_threads
     from numba.core.errors import NumbaTypeSafetyWarning
 
-    # runs differ in cost by 5x and more (a gain of 1000 against 100): hand them to the threads one at a
-    # time (numba's default splits the range into one block per thread, and one thread gets the slow runs).
-    # (The first call compiles; prange's index is unsigned and its cast to a run index is safe: R < 2^63.)
-    with parallel_chunksize(1), warnings.catch_warnings():
+    # runs differ in cost by 5x and more (a gain of 1000 against 100): simulate_batch deals them to the
+    # threads in turn. (The first call compiles; prange's index is unsigned and its cast to a run index is
+    # safe: R < 2^63.)
+    with warnings.catch_warnings():
         warnings.simplefilter("ignore", NumbaTypeSafetyWarning)
         M.simulate_batch(method, x0, S, PP, SAME, first.act, CDS, C, G, first.gk, GP, TGT, first.settings.max_points,
-                         64, _SCUFF, OI, OF, XE, PT, PV, FE, SC)
+                         64, _SCUFF, OI, OF, XE, PT, PV, FE, SC, get_num_threads())
     codes = OI[:, M.BI_STATUS]
     return BatchRun(
         code=codes, status=[STATUS_CODES[int(c)] for c in codes], npts=OI[:, M.BI_NPTS], n_events=OI[:, M.BI_NEV],

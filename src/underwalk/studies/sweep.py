@@ -4,7 +4,8 @@
 
 1. every point is applied to the scenario and checked before anything runs
    (:func:`underwalk.studies.batch.prepare_points`);
-2. each point gets its content key (:func:`run_key`): the package version, the
+2. each point gets its content key (:func:`run_key` of its simulator's
+   :func:`group_digest` and its start): the package version, the
    source of the simulation path, the robot the point builds (structure and
    parameter vector), the constraint functions as the simulator sees them and
    every scenario value of the point;
@@ -30,8 +31,8 @@ import numpy as np
 
 from ..errors import ConfigError
 
-__all__ = ["run_study", "plan_study", "run_key", "StudyReport", "DEFAULT_CHUNK", "run_chunk", "run_shipped_chunk",
-           "robot_file_of"]
+__all__ = ["run_study", "plan_study", "run_key", "group_digest", "StudyReport", "DEFAULT_CHUNK", "run_chunk",
+           "run_shipped_chunk", "robot_file_of"]
 
 #: runs per chunk: one batch call and one database transaction
 DEFAULT_CHUNK = 512
@@ -78,11 +79,23 @@ def _group_fingerprint(sim) -> dict:
                             "pieces": np.asarray(nbr, dtype=np.int64), "coefs": np.asarray(cf, dtype=float)}}
 
 
-def run_key(group: str, fingerprint: dict, initial: dict) -> str:
-    """The content key of one run: version, simulation source, the simulator's values and fingerprint, the start."""
+def group_digest(group: str, fingerprint: dict) -> str:
+    """What the runs of one simulator share in their keys, hashed once: the package version, the simulation
+    source, the simulator's values (``group``) and its fingerprint (robot data, packed constraints)."""
     from .keys import content_hash, source_hash
 
-    return content_hash("underwalk-run-1", _version(), source_hash(), group, fingerprint, initial)
+    return content_hash("underwalk-group-1", _version(), source_hash(), group, fingerprint)
+
+
+def run_key(digest: str, initial: dict) -> str:
+    """The content key of one run: its simulator's :func:`group_digest` and its start.
+
+    (The digest is hashed once per simulator, not once per run: the fingerprint's arrays cost a
+    tenth of a millisecond to hash, as much as a whole step of the batch.)
+    """
+    from .keys import content_hash
+
+    return content_hash("underwalk-run-2", digest, initial)
 
 
 def _rows_of(result, keys, scenario: str) -> list[dict]:
@@ -189,24 +202,24 @@ def _keys(sc, points) -> tuple[list, list]:
 
     if supports_batch(sc):
         prepared = prepare_points(sc, points, "--set")
-        fps: dict = {}
+        digests: dict = {}
         keys = []
         for pr in prepared:
-            if pr.group not in fps:
-                fps[pr.group] = _group_fingerprint(pr.sim)
-            keys.append(run_key(pr.group, fps[pr.group], pr.data.get("initial", {})))
+            if pr.group not in digests:
+                digests[pr.group] = group_digest(pr.group, _group_fingerprint(pr.sim))
+            keys.append(run_key(digests[pr.group], pr.data.get("initial", {})))
         return keys, prepared
     from . import sampling
 
     keys = []
-    fps: dict = {}
+    digests: dict = {}
     for p in points:
         values, dq1 = _split(sc, p)
         data = sampling.apply(sc.data, values, sc.source, "--set") if values else sc.data
         group = content_hash({k: v for k, v in data.items() if k != "initial"})
-        if group not in fps:
-            fps[group] = scenario_fingerprint(Scenario(data, sc.source))
-        keys.append(run_key(group, {"scenario": fps[group]}, {"initial": data.get("initial", {}), "dq1": dq1}))
+        if group not in digests:
+            digests[group] = group_digest(group, {"scenario": scenario_fingerprint(Scenario(data, sc.source))})
+        keys.append(run_key(digests[group], {"initial": data.get("initial", {}), "dq1": dq1}))
     return keys, None
 
 

@@ -272,6 +272,18 @@ def test_a_constraint_failing_only_between_nodes_is_named_and_refined():
     assert min(r.dense_margins.values()) >= -FEAS_TOL
 
 
+def test_refine_flag_reaches_the_designer(tmp_path, capsys):
+    # the case above from the command line: --refine 0 gives the 16-node verdict alone, and the flag is checked
+    args = ["design", "four-link-ctu", "--speed", "0.3", "--max-torque", "2", "--starts", "1", "--nodes", "16",
+            "--solver", "ipopt", "--film-steps", "0", "--quiet", "--json"]
+    main(args + ["--refine", "0", "--out", str(tmp_path / "r0")])
+    said = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert said["status"] == "infeasible" and said["blocking"] == "clearance", said["message"]
+    assert "fails between its nodes" in said["message"]
+    assert main(args + ["--refine", "5", "--out", str(tmp_path / "r5")]) != 0
+    assert "--refine = 5: must be <= 4" in capsys.readouterr().err
+
+
 def test_nodes_flag_is_checked(tmp_path, capsys):
     assert main(["design", "compass-gait", "--speed", "0.3", "--nodes", "4", "--out", str(tmp_path / "n")]) != 0
     assert "--nodes" in capsys.readouterr().err

@@ -24,6 +24,7 @@ def _design(args) -> int:
     motor = _motor(args)              # checked before any output is written
     args.solver = resolve_solver(args.solver, flag="--solver")
     V.integer(args.nodes, "--nodes", lo=8, hi=2000)
+    refine = _refine(args)
     if args.form == "lagrange":
         if args.degree is not None:
             raise V.conflict("--degree", "--form lagrange", "a Lagrange form of K knots has degree K - 1: give --knots K")
@@ -67,7 +68,7 @@ def _design(args) -> int:
     V.integer(args.film_steps, "--film-steps", lo=0, hi=1000)
     common = dict(speed=args.speed, step_length=args.step_length, limits=lim, slope=args.slope, starts=args.starts,
                   max_iter=args.max_iter, progress=None if not args.quiet else False, objective=args.cost,
-                  motor=motor, solver=args.solver, nodes=args.nodes)
+                  motor=motor, solver=args.solver, nodes=args.nodes, **refine)
     if lagrange:
         from ..design.lagrange import design_lagrange, write_lagrange
 
@@ -136,6 +137,14 @@ _SOLVER_LABEL = {"ipopt": "IPOPT, exact derivatives", "slsqp": "SLSQP, finite di
 
 _MOTOR_FLAGS = (("motor_resistance", "resistance", "--motor-resistance"), ("gear_ratio", "gear_ratio", "--gear-ratio"),
                 ("torque_constant", "torque_constant", "--torque-constant"))
+
+
+def _refine(args) -> dict:
+    """``--refine N`` as the designer's keyword, checked; empty when not given (a gait library's keys hold the
+    options passed, so the default keeps the keys of libraries designed before the flag)."""
+    from .. import _validate as V
+
+    return {} if args.refine is None else {"refine": V.integer(args.refine, "--refine", lo=0, hi=4)}
 
 
 def _motor(args):
@@ -222,7 +231,8 @@ def _sweep(args, robot, lim, out, motor=None) -> int:
             robot, speeds, db, out, robot_label=args.robot, fresh=args.fresh,
             log=None if args.json else print, progress=None if not args.quiet else False, workers=args.workers,
             step_length=args.step_length, limits=lim, degree=args.degree, slope=args.slope, starts=args.starts,
-            max_iter=args.max_iter, objective=args.cost, motor=motor, solver=args.solver, nodes=args.nodes)
+            max_iter=args.max_iter, objective=args.cost, motor=motor, solver=args.solver, nodes=args.nodes,
+            **_refine(args))
     base = db_path.parent
     cols = ["speed", "status", "cost", "step_length", "period", "map_slope", "peak_torque", "solve_time_s",
             "iterations", "blocking", "gait_file", "solver"]
@@ -303,6 +313,9 @@ def register(sub) -> None:
     p.add_argument("--max-iter", type=int, default=150, help="solver iterations per start (default 150)")
     p.add_argument("--nodes", type=int, default=32, help="Chebyshev intervals N of the quadrature grid, 8..2000"
                    " (default 32; every constraint is re-checked on 4N)")
+    p.add_argument("--refine", type=int, default=None, metavar="N",
+                   help="how many times an optimum that fails a constraint between the grid's nodes is designed"
+                   " again on a grid twice as fine, 0..4 (default 2)")
     p.add_argument("--solver", choices=("ipopt", "slsqp"), default=None,
                    help="ipopt: IPOPT with exact derivatives (CasADi; pip install underwalk[design]); slsqp: scipy's"
                    " SLSQP with finite differences. Default ipopt, or slsqp with a notice when CasADi is missing")

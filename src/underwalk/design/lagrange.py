@@ -51,7 +51,7 @@ import numpy as np
 
 from ..errors import ConfigError, ParameterError
 from .problem import Limits, Motor
-from .solve import DesignResult, design_gait, robot_spec
+from .solve import MAX_REFINE, DesignResult, design_gait, robot_spec
 
 __all__ = ["LagrangeDesign", "design_lagrange", "check_robot", "lagrange_points", "thesis_fractions", "default_fractions",
            "scenario_data", "scenario_text", "write_lagrange_scenario", "write_lagrange", "knot_table",
@@ -246,7 +246,8 @@ def design_lagrange(robot: str | Path = "four-link-ctu", *, speed: float, knots:
                     step_length: float | None = None, limits: Limits | None = None, slope: float = 0.0,
                     starts: int = 3, max_iter: int = 150, nodes: int = 32, seed: int = 0,
                     progress: bool | None = None, x0=None, objective: str = "torque",
-                    motor: Motor | dict | None = None, solver: str | None = None) -> LagrangeDesign:
+                    motor: Motor | dict | None = None, solver: str | None = None,
+                    refine: int = MAX_REFINE) -> LagrangeDesign:
     """Design a periodic gait in the thesis's Lagrange form: phase ``q1``, ``K`` optimized knots per joint.
 
     Parameters
@@ -262,7 +263,7 @@ def design_lagrange(robot: str | Path = "four-link-ctu", *, speed: float, knots:
         Knot positions as fractions of the step (first 0, last 1, increasing): one sequence for every joint,
         or a dict ``{coordinate name: sequence}`` for some. Default: the thesis's positions for ``K = 4``
         (:func:`thesis_fractions`), Chebyshev-Lobatto points otherwise (:func:`default_fractions`).
-    step_length, limits, slope, starts, max_iter, nodes, seed, progress, x0, objective, motor, solver
+    step_length, limits, slope, starts, max_iter, nodes, seed, progress, x0, objective, motor, solver, refine
         As :func:`underwalk.design.design_gait` (``x0``: a previous design's ``design.x`` of the same ``K``).
 
     Returns
@@ -292,7 +293,7 @@ def design_lagrange(robot: str | Path = "four-link-ctu", *, speed: float, knots:
     c[u] = 1.0
     res = design_gait(robot, speed=speed, step_length=step_length, limits=limits, degree=knots - 1, slope=slope,
                       c=c, starts=starts, max_iter=max_iter, nodes=nodes, seed=seed, progress=progress, x0=x0,
-                      objective=objective, motor=motor, solver=solver)
+                      objective=objective, motor=motor, solver=solver, refine=refine)
     o = res.orbit
     pts = lagrange_points(o.A, o.theta_plus, o.theta_minus, [fr[n] for n in names])
     return LagrangeDesign(res, knots, fr, dict(zip(names, pts)))

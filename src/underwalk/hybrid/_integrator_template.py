@@ -397,253 +397,269 @@ def _dense_dop853(t, x, xn, hs, K, F, xs, pp, same, act, cd, ws, D, h, L, f, acc
             F[3 + r, i] = hs * a
 
 
-@njit(cache=True, error_model="numpy")
-def simulate(method, x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd, c, ground, gk, gp, lim,
-             max_points, max_events):
-    """Integrate one continuous phase from (t0, x0) until a stopping guard, t_max or a failure.
+def _make_simulate(method):
+    """:func:`simulate` for one integrator (``method``: M_DP5 or M_DOP853), a constant of the closure.
 
-    Returns (n_points, T, X, status, n_events, EC, ET, EX, EG, stats, U): EC event codes, EG the
-    guard that produced each event, stats = nfev, accepted, rejected, U (n_points, m) the torques at
-    the stored points (those of the last stage of each step, which evaluates the step's end: the same
-    numbers as a new evaluation there).
+    numba drops the branches of the other integrator before it types the function, so a build
+    compiles only its own trial step (the DP5 and DOP853 steps each hold their copies of the
+    closed loop inlined, about a fifth of a cold build each). numba caches both closures in one
+    index, told apart by the constant.
     """
-    n = N
-    m = 2 * n
-    nu = act.shape[0]
-    ng = gk.shape[0]
-    # storage grows by doubling up to max_points (a short phase allocates little)
-    cap = min(max_points, 256)
-    T = np.empty(cap)
-    X = np.empty((cap, m))
-    U = np.empty((cap, nu))
-    EC = np.zeros(max_events, dtype=np.int64)
-    EG = np.zeros(max_events, dtype=np.int64)
-    ET = np.zeros(max_events)
-    EX = np.zeros((max_events, m))
-    stats = np.zeros(3, dtype=np.int64)   # nfev, accepted, rejected
-    ws = make_work(cd)
-    D = np.empty((n, n))
-    L = np.empty((n, n))
-    h = np.empty(n)
-    f = np.empty(n)
-    acc = np.empty(n)
-    tau = np.empty(nu)
-    tau_n = np.empty(nu)           # the torques at the end of the accepted step
-    K = np.empty((16, m))          # stages (DP5: 7, DOP853: 13 and 3 for the dense output)
-    F = np.empty((7, m))           # DOP853 dense-output coefficients
-    xs = np.empty(m)
-    xn = np.empty(m)
-    g_old = np.empty(ng)
-    g_new = np.empty(ng)
-    vmax = lim[0]
-    sing_tol = lim[1]
-    h_min_abs = lim[2]
+    @njit(cache=True, error_model="numpy")
+    def simulate(x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd, c, ground, gk, gp, lim,
+                 max_points, max_events):
+        """Integrate one continuous phase from (t0, x0) until a stopping guard, t_max or a failure.
 
-    t = t0
-    x = np.empty(m)
-    for i in range(m):
-        x[i] = x0[i]
-        X[0, i] = x0[i]
-    T[0] = t
-    npts = 1
-    nev = 0
-    status = ST_RUNNING
-    r = rhs_call(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[0])
-    stats[0] += 1
-    for a in range(nu):
-        U[0, a] = tau[a]
-    if not math.isfinite(r):
-        return npts, T, X, ST_NON_FINITE, nev, EC, ET, EX, EG, stats, U
-    if abs(r) < sing_tol:
-        return npts, T, X, ST_SINGULAR, nev, EC, ET, EX, EG, stats, U
-    for i in range(m):
-        if not (math.isfinite(x[i]) and math.isfinite(K[0, i])):
-            # e.g. dq = 1e308: the squared velocities overflow at once
-            return npts, T, X, ST_NON_FINITE, nev, EC, ET, EX, EG, stats, U
-    guard_values(x, pp, c, ground, gk, gp, g_old)
-    # a start already past a guard that checks the start (e.g. the swing foot below the ground
-    # outside the strike window: a scuff at t = 0)
-    for gi in range(ng):
-        at_start = gk[gi, GK_AT_START]
-        if at_start == 0 or gk[gi, GK_ACTION] == A_OFF or gk[gi, GK_DIR] > 0 or not g_old[gi] < -START_TOL:
-            continue
-        if at_start == 2:   # checked against the strike window, whatever the guard's own window
-            fx, fy, vx, vy = foot_state(x[:n], x[n:], pp)
-            if fx * ground[0] - fy * ground[1] >= gp[gi, GP_WINDOW]:
-                continue
-        elif not guard_active(gi, x, pp, ground, gk, gp, False):
-            continue
-        if nev < max_events:
-            EC[nev] = gk[gi, GK_EVENT]
-            EG[nev] = gi
-            ET[nev] = t
-            for i in range(m):
-                EX[nev, i] = x[i]
-            nev += 1
-        if gk[gi, GK_ACTION] == A_STOP:
-            return npts, T, X, gk[gi, GK_STATUS], nev, EC, ET, EX, EG, stats, U
+        Returns (n_points, T, X, status, n_events, EC, ET, EX, EG, stats, U): EC event codes, EG the
+        guard that produced each event, stats = nfev, accepted, rejected, U (n_points, m) the torques at
+        the stored points (those of the last stage of each step, which evaluates the step's end: the same
+        numbers as a new evaluation there).
+        """
+        n = N
+        m = 2 * n
+        nu = act.shape[0]
+        ng = gk.shape[0]
+        # storage grows by doubling up to max_points (a short phase allocates little)
+        cap = min(max_points, 256)
+        T = np.empty(cap)
+        X = np.empty((cap, m))
+        U = np.empty((cap, nu))
+        EC = np.zeros(max_events, dtype=np.int64)
+        EG = np.zeros(max_events, dtype=np.int64)
+        ET = np.zeros(max_events)
+        EX = np.zeros((max_events, m))
+        stats = np.zeros(3, dtype=np.int64)   # nfev, accepted, rejected
+        ws = make_work(cd)
+        D = np.empty((n, n))
+        L = np.empty((n, n))
+        h = np.empty(n)
+        f = np.empty(n)
+        acc = np.empty(n)
+        tau = np.empty(nu)
+        tau_n = np.empty(nu)           # the torques at the end of the accepted step
+        K = np.empty((16, m))          # stages (DP5: 7, DOP853: 13 and 3 for the dense output)
+        F = np.empty((7, m))           # DOP853 dense-output coefficients
+        xs = np.empty(m)
+        xn = np.empty(m)
+        g_old = np.empty(ng)
+        g_new = np.empty(ng)
+        vmax = lim[0]
+        sing_tol = lim[1]
+        h_min_abs = lim[2]
 
-    # initial step (Hairer's heuristic, as in scipy)
-    if h_init > 0:
-        hs = h_init
-    else:
-        d0 = 0.0
-        d1 = 0.0
+        t = t0
+        x = np.empty(m)
         for i in range(m):
-            sc = atol + abs(x[i]) * rtol
-            d0 += (x[i] / sc) ** 2
-            d1 += (K[0, i] / sc) ** 2
-        d0 = math.sqrt(d0 / m)
-        d1 = math.sqrt(d1 / m)
-        hs = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
-    hs = min(hs, h_max, t_max - t0)
-    h_next = hs
-
-    while status == ST_RUNNING:
-        if npts >= max_points:
-            status = ST_STEP_LIMIT
-            break
-        if npts >= cap:
-            cap = min(max_points, 2 * cap)
-            T2 = np.empty(cap)
-            X2 = np.empty((cap, m))
-            U2 = np.empty((cap, nu))
-            for j in range(npts):
-                T2[j] = T[j]
-                for i in range(m):
-                    X2[j, i] = X[j, i]
-                for a in range(nu):
-                    U2[j, a] = U[j, a]
-            T = T2
-            X = X2
-            U = U2
-        if t_max - t < h_min_abs:
-            # what is left of the time limit is below the smallest step: the time limit is reached
-            status = ST_TIME_LIMIT
-            break
-        if t + hs > t_max:
-            hs = t_max - t
-        accepted = False
-        tries = 0
-        while not accepted:
-            tries += 1
-            # (not >=: a NaN step size collapses too); 60 rejections in a row shrink any step below the
-            # minimum (each at least x0.2), so the bound only ends what cannot succeed
-            if not hs >= h_min_abs or tries > 60:
-                status = ST_STEP_COLLAPSE
-                break
-            if method == M_DP5:
-                rmin, rfin, enorm = _try_dp5(t, x, hs, K, xs, xn, rtol, atol, pp, same, act, cd, ws, D, h, L, f,
-                                             acc, tau)
-                stats[0] += 6
-            else:
-                rmin, rfin, enorm = _try_dop853(t, x, hs, K, xs, xn, rtol, atol, pp, same, act, cd, ws, D, h, L,
-                                                f, acc, tau)
-                stats[0] += 12
-            if not rfin:
-                # a controller value overflowed inside this step: end at the last good state
-                status = ST_NON_FINITE
-                break
-            if rmin < sing_tol:
-                # the controller became singular inside this step: end at the last good state
-                status = ST_SINGULAR
-                break
-            expo = -0.2 if method == M_DP5 else -0.125    # -1 / (error estimator order + 1)
-            if enorm <= 1.0:
-                accepted = True
-                fac = 10.0 if enorm == 0.0 else min(10.0, 0.9 * enorm ** expo)
-                h_next = min(hs * fac, h_max)
-            else:
-                stats[2] += 1
-                fac = 0.2 if not math.isfinite(enorm) else max(0.2, 0.9 * enorm ** expo)
-                hs = hs * fac
-        if status != ST_RUNNING:
-            break
-        stats[1] += 1
+            x[i] = x0[i]
+            X[0, i] = x0[i]
+        T[0] = t
+        npts = 1
+        nev = 0
+        status = ST_RUNNING
+        r = rhs_call(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[0])
+        stats[0] += 1
         for a in range(nu):
-            tau_n[a] = tau[a]          # the last stage evaluated the step's end (DOP853's dense output may follow)
-
-        # events on this step: the earliest stopping root wins; recording guards log their roots
-        guard_values(xn, pp, c, ground, gk, gp, g_new)
-        s_stop = 2.0
-        g_stop = -1
-        dense = method == M_DP5      # DOP853's dense output costs 3 more evaluations: only when needed
+            U[0, a] = tau[a]
+        if not math.isfinite(r):
+            return npts, T, X, ST_NON_FINITE, nev, EC, ET, EX, EG, stats, U
+        if abs(r) < sing_tol:
+            return npts, T, X, ST_SINGULAR, nev, EC, ET, EX, EG, stats, U
+        for i in range(m):
+            if not (math.isfinite(x[i]) and math.isfinite(K[0, i])):
+                # e.g. dq = 1e308: the squared velocities overflow at once
+                return npts, T, X, ST_NON_FINITE, nev, EC, ET, EX, EG, stats, U
+        guard_values(x, pp, c, ground, gk, gp, g_old)
+        # a start already past a guard that checks the start (e.g. the swing foot below the ground
+        # outside the strike window: a scuff at t = 0)
         for gi in range(ng):
-            action = gk[gi, GK_ACTION]
-            if action == A_OFF:
+            at_start = gk[gi, GK_AT_START]
+            if at_start == 0 or gk[gi, GK_ACTION] == A_OFF or gk[gi, GK_DIR] > 0 or not g_old[gi] < -START_TOL:
                 continue
-            go = g_old[gi]
-            gn = g_new[gi]
-            if gk[gi, GK_DIR] < 0:
-                crossed = go > 0.0 and gn <= 0.0
-            else:
-                crossed = go < 0.0 and gn >= 0.0
-            if not crossed:
+            if at_start == 2:   # checked against the strike window, whatever the guard's own window
+                fx, fy, vx, vy = foot_state(x[:n], x[n:], pp)
+                if fx * ground[0] - fy * ground[1] >= gp[gi, GP_WINDOW]:
+                    continue
+            elif not guard_active(gi, x, pp, ground, gk, gp, False):
                 continue
-            if not dense:
-                _dense_dop853(t, x, xn, hs, K, F, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau)
-                stats[0] += 3
-                dense = True
-            s = _locate(method, gi, x, hs, K, F, pp, c, ground, gk, gp, go, xs)
-            _interp(method, x, hs, K, F, s, xs)
-            if not guard_active(gi, xs, pp, ground, gk, gp, True):
-                continue
-            if action == A_STOP:
-                if s < s_stop:
-                    s_stop, g_stop = s, gi
-            elif nev < max_events:
+            if nev < max_events:
                 EC[nev] = gk[gi, GK_EVENT]
                 EG[nev] = gi
-                ET[nev] = t + s * hs
-                for i in range(m):
-                    EX[nev, i] = xs[i]
-                nev += 1
-        if g_stop >= 0:
-            _interp(method, x, hs, K, F, s_stop, xs)
-            t = t + s_stop * hs
-            for i in range(m):
-                x[i] = xs[i]
-                X[npts, i] = x[i]
-            T[npts] = t
-            rhs_call(t, X[npts], pp, same, act, cd, ws, D, h, L, f, acc, tau, xs)
-            for a in range(nu):
-                U[npts, a] = tau[a]
-            npts += 1
-            if nev < max_events:
-                EC[nev] = gk[g_stop, GK_EVENT]
-                EG[nev] = g_stop
                 ET[nev] = t
                 for i in range(m):
                     EX[nev, i] = x[i]
                 nev += 1
-            status = gk[g_stop, GK_STATUS]
-            break
+            if gk[gi, GK_ACTION] == A_STOP:
+                return npts, T, X, gk[gi, GK_STATUS], nev, EC, ET, EX, EG, stats, U
 
-        t = t + hs
-        for i in range(m):
-            x[i] = xn[i]
-            X[npts, i] = x[i]
-        T[npts] = t
-        for a in range(nu):
-            U[npts, a] = tau_n[a]
-        npts += 1
-        last = 6 if method == M_DP5 else 12     # first same as last
-        for i in range(m):
-            K[0, i] = K[last, i]
-        for gi in range(ng):
-            g_old[gi] = g_new[gi]
-        vbig = False
-        for i in range(n, m):
-            if not abs(x[i]) <= vmax:
-                vbig = True
-        if vbig:
-            status = ST_VELOCITY
-            break
-        if t >= t_max:
-            status = ST_TIME_LIMIT
-            break
-        hs = h_next
-    return npts, T, X, status, nev, EC, ET, EX, EG, stats, U
+        # initial step (Hairer's heuristic, as in scipy)
+        if h_init > 0:
+            hs = h_init
+        else:
+            d0 = 0.0
+            d1 = 0.0
+            for i in range(m):
+                sc = atol + abs(x[i]) * rtol
+                d0 += (x[i] / sc) ** 2
+                d1 += (K[0, i] / sc) ** 2
+            d0 = math.sqrt(d0 / m)
+            d1 = math.sqrt(d1 / m)
+            hs = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+        hs = min(hs, h_max, t_max - t0)
+        h_next = hs
+
+        while status == ST_RUNNING:
+            if npts >= max_points:
+                status = ST_STEP_LIMIT
+                break
+            if npts >= cap:
+                cap = min(max_points, 2 * cap)
+                T2 = np.empty(cap)
+                X2 = np.empty((cap, m))
+                U2 = np.empty((cap, nu))
+                for j in range(npts):
+                    T2[j] = T[j]
+                    for i in range(m):
+                        X2[j, i] = X[j, i]
+                    for a in range(nu):
+                        U2[j, a] = U[j, a]
+                T = T2
+                X = X2
+                U = U2
+            if t_max - t < h_min_abs:
+                # what is left of the time limit is below the smallest step: the time limit is reached
+                status = ST_TIME_LIMIT
+                break
+            if t + hs > t_max:
+                hs = t_max - t
+            accepted = False
+            tries = 0
+            while not accepted:
+                tries += 1
+                # (not >=: a NaN step size collapses too); 60 rejections in a row shrink any step below the
+                # minimum (each at least x0.2), so the bound only ends what cannot succeed
+                if not hs >= h_min_abs or tries > 60:
+                    status = ST_STEP_COLLAPSE
+                    break
+                if method == M_DP5:
+                    rmin, rfin, enorm = _try_dp5(t, x, hs, K, xs, xn, rtol, atol, pp, same, act, cd, ws, D, h, L, f,
+                                                 acc, tau)
+                    stats[0] += 6
+                else:
+                    rmin, rfin, enorm = _try_dop853(t, x, hs, K, xs, xn, rtol, atol, pp, same, act, cd, ws, D, h, L,
+                                                    f, acc, tau)
+                    stats[0] += 12
+                if not rfin:
+                    # a controller value overflowed inside this step: end at the last good state
+                    status = ST_NON_FINITE
+                    break
+                if rmin < sing_tol:
+                    # the controller became singular inside this step: end at the last good state
+                    status = ST_SINGULAR
+                    break
+                expo = -0.2 if method == M_DP5 else -0.125    # -1 / (error estimator order + 1)
+                if enorm <= 1.0:
+                    accepted = True
+                    fac = 10.0 if enorm == 0.0 else min(10.0, 0.9 * enorm ** expo)
+                    h_next = min(hs * fac, h_max)
+                else:
+                    stats[2] += 1
+                    fac = 0.2 if not math.isfinite(enorm) else max(0.2, 0.9 * enorm ** expo)
+                    hs = hs * fac
+            if status != ST_RUNNING:
+                break
+            stats[1] += 1
+            for a in range(nu):
+                tau_n[a] = tau[a]          # the last stage evaluated the step's end (DOP853's dense output may follow)
+
+            # events on this step: the earliest stopping root wins; recording guards log their roots
+            guard_values(xn, pp, c, ground, gk, gp, g_new)
+            s_stop = 2.0
+            g_stop = -1
+            dense = method == M_DP5      # DOP853's dense output costs 3 more evaluations: only when needed
+            for gi in range(ng):
+                action = gk[gi, GK_ACTION]
+                if action == A_OFF:
+                    continue
+                go = g_old[gi]
+                gn = g_new[gi]
+                if gk[gi, GK_DIR] < 0:
+                    crossed = go > 0.0 and gn <= 0.0
+                else:
+                    crossed = go < 0.0 and gn >= 0.0
+                if not crossed:
+                    continue
+                if method == M_DOP853:       # (a test of the constant alone: DP5's build never compiles this call)
+                    if not dense:
+                        _dense_dop853(t, x, xn, hs, K, F, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau)
+                        stats[0] += 3
+                        dense = True
+                s = _locate(method, gi, x, hs, K, F, pp, c, ground, gk, gp, go, xs)
+                _interp(method, x, hs, K, F, s, xs)
+                if not guard_active(gi, xs, pp, ground, gk, gp, True):
+                    continue
+                if action == A_STOP:
+                    if s < s_stop:
+                        s_stop, g_stop = s, gi
+                elif nev < max_events:
+                    EC[nev] = gk[gi, GK_EVENT]
+                    EG[nev] = gi
+                    ET[nev] = t + s * hs
+                    for i in range(m):
+                        EX[nev, i] = xs[i]
+                    nev += 1
+            if g_stop >= 0:
+                _interp(method, x, hs, K, F, s_stop, xs)
+                t = t + s_stop * hs
+                for i in range(m):
+                    x[i] = xs[i]
+                    X[npts, i] = x[i]
+                T[npts] = t
+                rhs_call(t, X[npts], pp, same, act, cd, ws, D, h, L, f, acc, tau, xs)
+                for a in range(nu):
+                    U[npts, a] = tau[a]
+                npts += 1
+                if nev < max_events:
+                    EC[nev] = gk[g_stop, GK_EVENT]
+                    EG[nev] = g_stop
+                    ET[nev] = t
+                    for i in range(m):
+                        EX[nev, i] = x[i]
+                    nev += 1
+                status = gk[g_stop, GK_STATUS]
+                break
+
+            t = t + hs
+            for i in range(m):
+                x[i] = xn[i]
+                X[npts, i] = x[i]
+            T[npts] = t
+            for a in range(nu):
+                U[npts, a] = tau_n[a]
+            npts += 1
+            last = 6 if method == M_DP5 else 12     # first same as last
+            for i in range(m):
+                K[0, i] = K[last, i]
+            for gi in range(ng):
+                g_old[gi] = g_new[gi]
+            vbig = False
+            for i in range(n, m):
+                if not abs(x[i]) <= vmax:
+                    vbig = True
+            if vbig:
+                status = ST_VELOCITY
+                break
+            if t >= t_max:
+                status = ST_TIME_LIMIT
+                break
+            hs = h_next
+        return npts, T, X, status, nev, EC, ET, EX, EG, stats, U
+
+    return simulate
+
+
+#: the phase integrated with Dormand-Prince 5(4), and with DOP853 (the same arguments)
+simulate_dp5 = _make_simulate(M_DP5)
+simulate_dop853 = _make_simulate(M_DOP853)
 
 
 @njit(cache=True, error_model="numpy")
@@ -718,120 +734,143 @@ BS_HAS_TARGET = 10
 BS_SIZE = 11
 
 
-@njit(cache=True, error_model="numpy")
-def _batch_one(r, method, X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_points, max_events, ev_scuff,
-               OI, OF, XE, PT, PV, FE, SC):
-    """Run r of the batch: the phase, then the metrics of StepResult.metrics at its stored points."""
-    n = N
-    m = 2 * n
-    # copies of this run's inputs: arrays of its own, so that the threads never touch the reference
-    # counts of shared arrays (contended atomics on one cache line cost more than the copies)
-    s = S[r].copy()
-    pp = PP[r].copy()
-    cd = CDS[r]
-    act = act.copy()
-    gk = gk.copy()
-    lim = s[BS_VMAX:BS_MIN_STEP + 1].copy()
-    npts, T, X, status, nev, EC, ET, EX, EG, st, US = simulate(
-        method, X0[r].copy(), s[BS_T0], s[BS_T_MAX], s[BS_RTOL], s[BS_ATOL], s[BS_H_INIT], s[BS_H_MAX], pp, SAME[r],
-        act, cd, C[r].copy(), G[r].copy(), gk, GP[r].copy(), lim, max_points, max_events)
-    OI[r, BI_STATUS] = status
-    OI[r, BI_NPTS] = npts
-    OI[r, BI_NEV] = nev
-    OI[r, BI_NFEV] = st[0]
-    OI[r, BI_ACCEPTED] = st[1]
-    OI[r, BI_REJECTED] = st[2]
-    OI[r, BI_LAST_EVENT] = EC[nev - 1] if nev > 0 else 0
-    # the scuff times (the summary's "scuffs"), up to the table's width
-    ns = 0
-    for e in range(nev):
-        if EC[e] == ev_scuff and ns < SC.shape[1]:
-            SC[r, ns] = ET[e]
-            ns += 1
-    # torques, outputs and the foot along the stored points, as along() and StepResult.metrics compute them
-    nu = act.shape[0]
-    k = n_outputs(cd)
-    ws = make_work(cd)
-    D = np.empty((n, n))
-    L = np.empty((n, n))
-    h = np.empty(n)
-    f = np.empty(n)
-    acc = np.empty(n)
-    tau = np.empty(nu)
-    y = np.empty(k)
-    dy = np.empty(k)
-    xd = np.empty(m)
-    U = np.empty((nu, npts))
-    FX = np.empty(npts)
-    FY = np.empty(npts)
-    for a in range(nu):
-        PT[r, a] = 0.0
-    for i in range(n):
-        PV[r, i] = 0.0
-    for j in range(npts):
-        x = X[j]
-        if j == npts - 1:
-            rhs_call(T[j], x, pp, SAME[r], act, cd, ws, D, h, L, f, acc, tau, xd)
-            outputs(T[j], x, cd, ws, y, dy)
-            for a in range(k):
-                FE[r, a] = y[a]
+def _make_batch_one(method):
+    """:func:`_batch_one` for one integrator (see :func:`_make_simulate`)."""
+    @njit(cache=True, error_model="numpy")
+    def _batch_one(r, X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_points, max_events, ev_scuff,
+                   OI, OF, XE, PT, PV, FE, SC):
+        """Run r of the batch: the phase, then the metrics of StepResult.metrics at its stored points."""
+        n = N
+        m = 2 * n
+        # copies of this run's inputs: arrays of its own, so that the threads never touch the reference
+        # counts of shared arrays (contended atomics on one cache line cost more than the copies)
+        s = S[r].copy()
+        pp = PP[r].copy()
+        cd = CDS[r]
+        act = act.copy()
+        gk = gk.copy()
+        lim = s[BS_VMAX:BS_MIN_STEP + 1].copy()
+        if method == M_DP5:
+            npts, T, X, status, nev, EC, ET, EX, EG, st, US = simulate_dp5(
+                X0[r].copy(), s[BS_T0], s[BS_T_MAX], s[BS_RTOL], s[BS_ATOL], s[BS_H_INIT], s[BS_H_MAX], pp, SAME[r],
+                act, cd, C[r].copy(), G[r].copy(), gk, GP[r].copy(), lim, max_points, max_events)
+        else:
+            npts, T, X, status, nev, EC, ET, EX, EG, st, US = simulate_dop853(
+                X0[r].copy(), s[BS_T0], s[BS_T_MAX], s[BS_RTOL], s[BS_ATOL], s[BS_H_INIT], s[BS_H_MAX], pp, SAME[r],
+                act, cd, C[r].copy(), G[r].copy(), gk, GP[r].copy(), lim, max_points, max_events)
+        OI[r, BI_STATUS] = status
+        OI[r, BI_NPTS] = npts
+        OI[r, BI_NEV] = nev
+        OI[r, BI_NFEV] = st[0]
+        OI[r, BI_ACCEPTED] = st[1]
+        OI[r, BI_REJECTED] = st[2]
+        OI[r, BI_LAST_EVENT] = EC[nev - 1] if nev > 0 else 0
+        # the scuff times (the summary's "scuffs"), up to the table's width
+        ns = 0
+        for e in range(nev):
+            if EC[e] == ev_scuff and ns < SC.shape[1]:
+                SC[r, ns] = ET[e]
+                ns += 1
+        # torques, outputs and the foot along the stored points, as along() and StepResult.metrics compute them
+        nu = act.shape[0]
+        k = n_outputs(cd)
+        ws = make_work(cd)
+        D = np.empty((n, n))
+        L = np.empty((n, n))
+        h = np.empty(n)
+        f = np.empty(n)
+        acc = np.empty(n)
+        tau = np.empty(nu)
+        y = np.empty(k)
+        dy = np.empty(k)
+        xd = np.empty(m)
+        U = np.empty((nu, npts))
+        FX = np.empty(npts)
+        FY = np.empty(npts)
         for a in range(nu):
-            U[a, j] = US[j, a]
-            v = abs(US[j, a])
-            if v > PT[r, a] or v != v:
-                PT[r, a] = v
+            PT[r, a] = 0.0
         for i in range(n):
-            v = abs(x[n + i])
-            if v > PV[r, i] or v != v:
-                PV[r, i] = v
-        fx, fy, _vx, _vy = foot_state(x[:n], x[n:], pp)     # (the position as foot_position computes it)
-        FX[j] = fx
-        FY[j] = fy
-    last = npts - 1
-    for i in range(m):
-        XE[r, i] = X[last, i]
-    OF[r, BF_T_END] = T[last]
-    OF[r, BF_STEP_LENGTH] = FX[last]
-    OF[r, BF_FOOT_HEIGHT_END] = FY[last]
-    best, jb = clearance_of(FX, FY, npts, s[BS_STRIKE_DISTANCE])
-    if jb >= 0:
-        OF[r, BF_MIN_CLEARANCE] = best
-        OF[r, BF_MIN_CLEARANCE_T] = T[jb]
-        OF[r, BF_MIN_CLEARANCE_X] = FX[jb]
-        OF[r, BF_MIN_CLEARANCE_Q1] = X[jb, 0]
-    else:
-        for col in range(BF_MIN_CLEARANCE, BF_MIN_CLEARANCE_Q1 + 1):
-            OF[r, col] = np.nan
-    if s[BS_HAS_TARGET] != 0.0:
-        mis = 0.0
-        for i in range(n):
-            v = abs(X[last, i] - TGT[r, i])
-            if v > mis or v != v:
-                mis = v
-        OF[r, BF_MISALIGNMENT_MAX] = mis
-    else:
-        OF[r, BF_MISALIGNMENT_MAX] = np.nan
-    OF[r, BF_EFFORT] = effort_of(T, U, npts)
+            PV[r, i] = 0.0
+        for j in range(npts):
+            x = X[j]
+            if j == npts - 1:
+                rhs_call(T[j], x, pp, SAME[r], act, cd, ws, D, h, L, f, acc, tau, xd)
+                outputs(T[j], x, cd, ws, y, dy)
+                for a in range(k):
+                    FE[r, a] = y[a]
+            for a in range(nu):
+                U[a, j] = US[j, a]
+                v = abs(US[j, a])
+                if v > PT[r, a] or v != v:
+                    PT[r, a] = v
+            for i in range(n):
+                v = abs(x[n + i])
+                if v > PV[r, i] or v != v:
+                    PV[r, i] = v
+            fx, fy, _vx, _vy = foot_state(x[:n], x[n:], pp)     # (the position as foot_position computes it)
+            FX[j] = fx
+            FY[j] = fy
+        last = npts - 1
+        for i in range(m):
+            XE[r, i] = X[last, i]
+        OF[r, BF_T_END] = T[last]
+        OF[r, BF_STEP_LENGTH] = FX[last]
+        OF[r, BF_FOOT_HEIGHT_END] = FY[last]
+        best, jb = clearance_of(FX, FY, npts, s[BS_STRIKE_DISTANCE])
+        if jb >= 0:
+            OF[r, BF_MIN_CLEARANCE] = best
+            OF[r, BF_MIN_CLEARANCE_T] = T[jb]
+            OF[r, BF_MIN_CLEARANCE_X] = FX[jb]
+            OF[r, BF_MIN_CLEARANCE_Q1] = X[jb, 0]
+        else:
+            for col in range(BF_MIN_CLEARANCE, BF_MIN_CLEARANCE_Q1 + 1):
+                OF[r, col] = np.nan
+        if s[BS_HAS_TARGET] != 0.0:
+            mis = 0.0
+            for i in range(n):
+                v = abs(X[last, i] - TGT[r, i])
+                if v > mis or v != v:
+                    mis = v
+            OF[r, BF_MISALIGNMENT_MAX] = mis
+        else:
+            OF[r, BF_MISALIGNMENT_MAX] = np.nan
+        OF[r, BF_EFFORT] = effort_of(T, U, npts)
+    return _batch_one
 
 
-@njit(cache=True, error_model="numpy", parallel=True)
-def simulate_batch(method, X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_points, max_events, ev_scuff,
-                   OI, OF, XE, PT, PV, FE, SC, T):
-    """R runs of this module's phase in parallel (one numba thread per core), each as :func:`simulate`
-    and the metrics of a single run: X0 (R, 2N) starts, S (R, BS_SIZE) settings, PP (R, P) plant
-    parameters, SAME (R,) bool, CDS a typed list of R controller data, C (R, N) phase weights,
-    G (R, 2) ground, GP (R, G, 2) guard parameters, TGT (R, N) targets. Outputs (filled): OI, OF,
-    XE (R, 2N) final states, PT (R, m) peak |torque|, PV (R, N) peak |velocity|, FE (R, k) final
-    outputs, SC (R, w) scuff times (nan-padded by the caller); ev_scuff is the scuff's event code.
-    T: numba's thread count (``numba.get_num_threads()``; read inside, it would keep the function
-    out of numba's cache).
+_batch_one_dp5 = _make_batch_one(M_DP5)
+_batch_one_dop853 = _make_batch_one(M_DOP853)
 
-    The runs are dealt to the threads in turn (thread w runs w, w + T, w + 2T, ...): numba splits a
-    prange into one contiguous block per thread whatever ``parallel_chunksize`` says (its OpenMP and
-    workqueue layers ignore it, numba issue #8284), and a study's runs cost alike only where they are
-    neighbours: a grid of gain 100, then gain 1000, put every slow run on one thread."""
-    R = X0.shape[0]
-    for w in prange(T):
-        for r in range(np.int64(w), R, T):
-            _batch_one(r, method, X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_points, max_events, ev_scuff,
-                       OI, OF, XE, PT, PV, FE, SC)
+
+def _make_simulate_batch(method):
+    """:func:`simulate_batch` for one integrator (see :func:`_make_simulate`)."""
+    @njit(cache=True, error_model="numpy", parallel=True)
+    def simulate_batch(X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_points, max_events, ev_scuff,
+                       OI, OF, XE, PT, PV, FE, SC, T):
+        """R runs of this module's phase in parallel (one numba thread per core), each as :func:`simulate`
+        and the metrics of a single run: X0 (R, 2N) starts, S (R, BS_SIZE) settings, PP (R, P) plant
+        parameters, SAME (R,) bool, CDS a typed list of R controller data, C (R, N) phase weights,
+        G (R, 2) ground, GP (R, G, 2) guard parameters, TGT (R, N) targets. Outputs (filled): OI, OF,
+        XE (R, 2N) final states, PT (R, m) peak |torque|, PV (R, N) peak |velocity|, FE (R, k) final
+        outputs, SC (R, w) scuff times (nan-padded by the caller); ev_scuff is the scuff's event code.
+        T: numba's thread count (``numba.get_num_threads()``; read inside, it would keep the function
+        out of numba's cache).
+
+        The runs are dealt to the threads in turn (thread w runs w, w + T, w + 2T, ...): numba splits a
+        prange into one contiguous block per thread whatever ``parallel_chunksize`` says (its OpenMP and
+        workqueue layers ignore it, numba issue #8284), and a study's runs cost alike only where they are
+        neighbours: a grid of gain 100, then gain 1000, put every slow run on one thread."""
+        R = X0.shape[0]
+        for w in prange(T):
+            for r in range(np.int64(w), R, T):
+                if method == M_DP5:
+                    _batch_one_dp5(r, X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_points, max_events, ev_scuff,
+                                   OI, OF, XE, PT, PV, FE, SC)
+                else:
+                    _batch_one_dop853(r, X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_points, max_events,
+                                      ev_scuff, OI, OF, XE, PT, PV, FE, SC)
+    return simulate_batch
+
+
+simulate_batch_dp5 = _make_simulate_batch(M_DP5)
+simulate_batch_dop853 = _make_simulate_batch(M_DOP853)

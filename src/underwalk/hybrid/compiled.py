@@ -41,6 +41,7 @@ def phase_module(model, controller):
 
 
 def _machine_code_cached(mod) -> bool:
-    """Whether numba's on-disk cache beside the module holds the integrator's machine code."""
+    """Whether numba's on-disk cache beside the module holds the integrator's machine code (either
+    integrator's: one index holds both closures of ``_make_simulate``)."""
     cache = Path(mod.__file__).parent / "__pycache__"
-    return any(cache.glob(f"{mod.__name__}.simulate-*.nbi"))
+    return any(cache.glob(f"{mod.__name__}._make_simulate.locals.simulate-*.nbi"))

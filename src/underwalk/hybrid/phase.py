@@ -145,10 +145,10 @@ class PhaseSimulator:
     def integrate(self, x0, t0: float, t_max: float):
         """The raw compiled call."""
         s = self.settings
-        method = 5 if s.integrator == "DP5" else 8
-        return self.mod.simulate(method, x0, float(t0), float(t_max), s.rtol, s.atol, 0.0, s.max_step, self.plant.p,
-                                 self.same, self.act, self.cd, self.c, self.ground, self.gk, self.gp, self.lim,
-                                 s.max_points, 64)
+        # one compiled function per integrator: a build compiles only the one it runs
+        simulate = self.mod.simulate_dp5 if s.integrator == "DP5" else self.mod.simulate_dop853
+        return simulate(x0, float(t0), float(t_max), s.rtol, s.atol, 0.0, s.max_step, self.plant.p, self.same,
+                        self.act, self.cd, self.c, self.ground, self.gk, self.gp, self.lim, s.max_points, 64)
 
     def run(self, q0, dq0, t_max: float, t0: float = 0.0) -> PhaseRun:
         """Integrate from ``(q0, dq0)`` at ``t0`` to a stopping guard or ``t_max`` [s]."""
@@ -295,7 +295,7 @@ def run_phase_batch(phases, x0, t_max, *, t0: float = 0.0, strike_distance=0.05,
     PV = np.empty((R, n))
     FE = np.full((R, k), np.nan)
     SC = np.full((R, scuff_width), np.nan)
-    method = M.M_DP5 if first.settings.integrator == "DP5" else M.M_DOP853
+    simulate_batch = M.simulate_batch_dp5 if first.settings.integrator == "DP5" else M.simulate_batch_dop853
     import warnings
 
     from numba import get_num_threads
@@ -306,8 +306,8 @@ def run_phase_batch(phases, x0, t_max, *, t0: float = 0.0, strike_distance=0.05,
     # safe: R < 2^63.)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", NumbaTypeSafetyWarning)
-        M.simulate_batch(method, x0, S, PP, SAME, first.act, CDS, C, G, first.gk, GP, TGT, first.settings.max_points,
-                         64, _SCUFF, OI, OF, XE, PT, PV, FE, SC, get_num_threads())
+        simulate_batch(x0, S, PP, SAME, first.act, CDS, C, G, first.gk, GP, TGT, first.settings.max_points, 64, _SCUFF,
+                       OI, OF, XE, PT, PV, FE, SC, get_num_threads())
     codes = OI[:, M.BI_STATUS]
     return BatchRun(
         code=codes, status=[STATUS_CODES[int(c)] for c in codes], npts=OI[:, M.BI_NPTS], n_events=OI[:, M.BI_NEV],

@@ -226,10 +226,12 @@ def test_bad_arguments_are_named():
 def test_cli_design_json(tmp_path, capsys):
     from underwalk.cli.main import main
 
-    rc = main(["design", "compass-gait", "--speed", "0.3", "--starts", "1", "--film-steps", "2", "--quiet",
-               "--json", "--out", str(tmp_path)])
+    rc = main(["design", "compass-gait", "--speed", "0.3", "--starts", "1", "--film-steps", "2", "--animation",
+               "--quiet", "--json", "--out", str(tmp_path)])
     assert rc == 0
-    d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    captured = capsys.readouterr()
+    assert "walk.gif was not written" not in captured.err
+    d = json.loads(captured.out.strip().splitlines()[-1])
     for key in ("cost", "speed", "step_length", "period", "margins", "solve_time_s", "iterations", "gait_file"):
         assert key in d
     assert d["speed"] == pytest.approx(0.3, rel=1e-6)
@@ -237,6 +239,10 @@ def test_cli_design_json(tmp_path, capsys):
     for name in ("gait.toml", "constraints.png", "torques.png", "ground.png", "clearance.png", "phase_portrait.png",
                  "restricted_map.png", "film.png"):
         assert (tmp_path / name).stat().st_size > 0
+    from PIL import Image
+
+    with Image.open(tmp_path / "walk.gif") as gif:           # --animation: the two steps as an animation
+        assert gif.format == "GIF" and gif.n_frames > 10
 
 
 @pytest.mark.parametrize("robot, kw", [

@@ -155,12 +155,30 @@ def rhs_call(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, out):
 
 
 @njit(cache=True, error_model="numpy")
+def _foot(x, pp):
+    """The swing foot's position and velocity at state x: the generated foot_state, compiled once and called.
+
+    (It is inlined into nothing here: a guard evaluates it once per accepted step, against six
+    or more evaluations of the closed loop, and each inlined copy cost the cold build about half
+    a second.)
+    """
+    n = N
+    return foot_state(x[:n], x[n:], pp)
+
+
+@njit(cache=True, error_model="numpy")
+def _joint(x, pp, j):
+    """The position of joint point j at state x (the generated joint_point, compiled once and called)."""
+    return joint_point(x[:N], pp, j)
+
+
+@njit(cache=True, error_model="numpy")
 def guard_value(gi, x, pp, c, ground, gk, gp):
     """Value of guard gi at state x."""
     n = N
     kind = gk[gi, GK_KIND]
     if kind == K_FOOT_HEIGHT:
-        fx, fy, vx, vy = foot_state(x[:n], x[n:], pp)
+        fx, fy, vx, vy = _foot(x, pp)
         return fx * ground[1] + fy * ground[0] - gp[gi, GP_OFFSET]
     if kind == K_PHASE:
         s = 0.0
@@ -168,7 +186,7 @@ def guard_value(gi, x, pp, c, ground, gk, gp):
             s += c[i] * x[i]
         return s - gp[gi, GP_OFFSET]
     if kind == K_JOINT_HEIGHT:
-        jx, jy = joint_point(x[:n], pp, gk[gi, GK_JOINT])
+        jx, jy = _joint(x, pp, gk[gi, GK_JOINT])
         return jx * ground[1] + jy * ground[0] - gp[gi, GP_OFFSET]
     s = 0.0
     for i in range(n):
@@ -182,7 +200,6 @@ def guard_values(x, pp, c, ground, gk, gp, out):
 
     A guard that is off gets 0 (its value is never read).
     """
-    n = N
     have_foot = False
     fx = 0.0
     fy = 0.0
@@ -191,7 +208,7 @@ def guard_values(x, pp, c, ground, gk, gp, out):
             out[gi] = 0.0
         elif gk[gi, GK_KIND] == K_FOOT_HEIGHT:
             if not have_foot:
-                fx, fy, vx, vy = foot_state(x[:n], x[n:], pp)
+                fx, fy, vx, vy = _foot(x, pp)
                 have_foot = True
             out[gi] = fx * ground[1] + fy * ground[0] - gp[gi, GP_OFFSET]
         else:
@@ -204,8 +221,7 @@ def guard_active(gi, x, pp, ground, gk, gp, with_velocity):
     w = gk[gi, GK_WINDOW]
     if w == W_ALWAYS:
         return True
-    n = N
-    fx, fy, vx, vy = foot_state(x[:n], x[n:], pp)
+    fx, fy, vx, vy = _foot(x, pp)
     along = fx * ground[0] - fy * ground[1]
     ahead = along >= gp[gi, GP_WINDOW]
     if w == W_BEHIND:
@@ -476,7 +492,7 @@ def _make_simulate(method):
             if at_start == 0 or gk[gi, GK_ACTION] == A_OFF or gk[gi, GK_DIR] > 0 or not g_old[gi] < -START_TOL:
                 continue
             if at_start == 2:   # checked against the strike window, whatever the guard's own window
-                fx, fy, vx, vy = foot_state(x[:n], x[n:], pp)
+                fx, fy, vx, vy = _foot(x, pp)
                 if fx * ground[0] - fy * ground[1] >= gp[gi, GP_WINDOW]:
                     continue
             elif not guard_active(gi, x, pp, ground, gk, gp, False):
@@ -807,7 +823,7 @@ def _make_batch_one(method):
                 v = abs(x[n + i])
                 if v > PV[r, i] or v != v:
                     PV[r, i] = v
-            fx, fy, _vx, _vy = foot_state(x[:n], x[n:], pp)     # (the position as foot_position computes it)
+            fx, fy, _vx, _vy = _foot(x, pp)     # (the position as foot_position computes it)
             FX[j] = fx
             FY[j] = fy
         last = npts - 1

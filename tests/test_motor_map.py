@@ -295,3 +295,25 @@ def test_fuzz_motor_against_values():
         assert S.shape == (4, 5) and abs(np.linalg.det(S[:, 1:])) >= 0.5
 
     check()
+
+
+def test_a_motor_against_the_ground_is_written_and_read_as_0():
+    # a fully actuated arm (link 1 has a motor): link 3's motor pushes against the ground, so its angle is
+    # the link's absolute angle, the sum of the three joint angles (row [1, 1, 1] of S, written here by hand)
+    from underwalk.robots.links import parse_links
+    from underwalk.studies.sampling import link_table
+
+    def link(name, **kw):
+        return dict(name=name, length=0.5, mass=1.0, com=0.25, inertia=0.02, **kw)
+
+    arm = parse_links({"links": [link("a", actuated=True), link("b"), link("c", motor_against=0)]}, "arm.toml").params
+    assert arm.motor_against == (-1, 0, -1)
+    np.testing.assert_array_equal(arm.motor_matrix(), [[1, 0, 0], [0, 1, 0], [1, 1, 1]])
+    table = link_table(arm, "arm")
+    assert table["links"][2]["motor_against"] == 0
+    assert parse_links(table, "<memory>").params == arm             # a swept robot keeps it
+    # on a point-footed walker the same motor would turn the passive foot joint: one message, the file named
+    with pytest.raises(ConfigError, match=r"walker\.toml: .*against the ground would also turn the passive joint"):
+        parse_links({"links": [link("a"), link("b"), link("c", motor_against=0)]}, "walker.toml")
+    with pytest.raises(ConfigError, match=r"motor_against = -1: a link name or a 1-based link index \(or 0, the"):
+        parse_links({"links": [link("a"), link("b"), link("c", motor_against=-1)]}, "walker.toml")

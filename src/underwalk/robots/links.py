@@ -13,8 +13,8 @@ link after the one it hangs from)::
     parent = "stance femur"    # the link whose distal end this one hangs from (name or 1-based
                                # index); omitted for the first link (the stance foot's)
     actuated = true            # motor at the proximal joint (default: link 1 passive, the rest actuated)
-    motor_against = "torso"    # the link the motor pushes against (name or 1-based index; default:
-                               # the parent, i.e. the motor turns this link's own joint)
+    motor_against = "torso"    # the link the motor pushes against (name or 1-based index, 0 for the
+                               # ground; default: the parent, i.e. the motor turns this link's own joint)
 
 and ``swing = "swing tibia"`` (the link whose distal end is the swing foot;
 default the last link) and ``gravity`` beside ``links``. "Proximal" is the
@@ -197,7 +197,13 @@ def parse_links(table: dict, src: str, where: str = "robot") -> LinkTable:
     motor_against = list(parents)
     for i, val, w in against:
         key = f"{_where(src, w)}.motor_against"
-        r = _link_index(val, names, key)
+        if isinstance(val, int) and not isinstance(val, bool) and val == 0:
+            r = -1                     # the ground (as parent = 0 is for the first link)
+        else:
+            try:
+                r = _link_index(val, names, key)
+            except ConfigError as exc:
+                raise ConfigError(f"{exc} (or 0, the ground)") from None
         if r != parents[i] and not actuated[i]:
             raise ConfigError(f"{key} = {V.show(val)}: {names[i]!r} has no motor (actuated = false)")
         if r == i:

@@ -448,7 +448,7 @@ def link_table(params, name: str = "robot", description: str = "") -> dict:
         if i > 0:
             d["parent"] = int(params.parents[i]) + 1
         if params.motor_against[i] != params.parents[i]:
-            d["motor_against"] = int(params.motor_against[i]) + 1
+            d["motor_against"] = int(params.motor_against[i]) + 1      # 1-based; 0: the ground
         links.append(d)
     out = {"name": name, "gravity": float(params.gravity), "swing": int(params.swing) + 1, "links": links}
     if description:

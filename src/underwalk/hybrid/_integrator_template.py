@@ -149,12 +149,6 @@ def rhs(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, out):
 
 
 @njit(cache=True, error_model="numpy")
-def rhs_call(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, out):
-    """:func:`rhs`, compiled once and called (not inlined): for the call sites off the hot DP5 path."""
-    return rhs(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, out)
-
-
-@njit(cache=True, error_model="numpy")
 def _foot(x, pp):
     """The swing foot's position and velocity at state x: the generated foot_state, compiled once and called.
 
@@ -300,12 +294,22 @@ def _try_dp5(t, x, hs, K, xs, xn, rtol, atol, pp, same, act, cd, ws, D, h, L, f,
     Stage s = 6 evaluates at xn (first same as last). The sums run in the order of the
     written-out formulas (zero coefficients add exact zeros), so the results are the same
     floating-point numbers as those of the unrolled form.
+
+    ``hs == 0``: evaluate the closed loop once, at (t, x), into K[0], and return (health, finite, 0)
+    (:func:`_eval`). A step is never 0 (the integrator stops below ``min_step`` > 0), and the sentinel
+    keeps one signature (a flag argument, a constant at each call site, made numba compile the
+    function once per value). The stage loop holds the build's only inlined copy of the closed loop:
+    every other evaluation of a DP5 build comes here (each copy cost the cold build 4-5 s).
     """
     m = x.shape[0]
     rmin = math.inf
     rsum = 0.0
-    for s in range(1, 7):
-        if s == 1:
+    single = hs == 0.0
+    for s in range(0 if single else 1, 7):
+        if s == 0:
+            for i in range(m):
+                xs[i] = x[i]
+        elif s == 1:
             for i in range(m):
                 xs[i] = x[i] + hs * _A21 * K[0, i]
         elif s < 6:
@@ -321,6 +325,8 @@ def _try_dp5(t, x, hs, K, xs, xn, rtol, atol, pp, same, act, cd, ws, D, h, L, f,
                     a += _BT5[j] * K[j, i]
                 xn[i] = x[i] + hs * a
         r = rhs(t + _CT5[s] * hs, xn if s == 6 else xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[s])
+        if single:
+            return r, math.isfinite(r), 0.0
         rmin = min(rmin, abs(r))
         rsum += r
     enorm = 0.0
@@ -343,13 +349,18 @@ def _try_dop853(t, x, hs, K, xs, xn, rtol, atol, pp, same, act, cd, ws, D, h, L,
     """One DOP853 trial step: xn, K[1..12]; returns (min |health|, health finite, error norm).
 
     The error norm is scipy's: the 5th- and 3rd-order estimates combined as
-    |h| e5^2 / sqrt((e5^2 + 0.01 e3^2) m).
+    |h| e5^2 / sqrt((e5^2 + 0.01 e3^2) m). ``hs == 0``: one evaluation, as :func:`_try_dp5`'s.
     """
     m = x.shape[0]
     rmin = math.inf
     rsum = 0.0
-    for s in range(1, 13):
-        if s < 12:
+    single = hs == 0.0
+    for s in range(0 if single else 1, 13):
+        if s == 0:
+            for i in range(m):
+                xs[i] = x[i]
+            ts = t
+        elif s < 12:
             for i in range(m):
                 a = 0.0
                 for j in range(s):
@@ -364,6 +375,8 @@ def _try_dop853(t, x, hs, K, xs, xn, rtol, atol, pp, same, act, cd, ws, D, h, L,
                 xn[i] = x[i] + hs * a
             ts = t + hs
         r = rhs(ts, xn if s == 12 else xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[s])
+        if single:
+            return r, math.isfinite(r), 0.0
         rmin = min(rmin, abs(r))
         rsum += r
     e5 = 0.0
@@ -389,9 +402,33 @@ def _try_dop853(t, x, hs, K, xs, xn, rtol, atol, pp, same, act, cd, ws, D, h, L,
     return rmin, math.isfinite(rsum), enorm
 
 
+def _make_eval(method):
+    """:func:`_eval` for one integrator: the closed loop evaluated by that integrator's trial step."""
+    @njit(cache=True, error_model="numpy")
+    def _eval(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, W, ws1, out):
+        """x' = f(t, x) of the closed loop into ``out``; returns the controller's health number.
+
+        W (16, 2N) and ws1 (2N,) are scratch. The evaluation is the trial step's own (a step of 0),
+        so it is the same arithmetic as every stage's.
+        """
+        if method == M_DP5:
+            r, _fin, _e = _try_dp5(t, x, 0.0, W, ws1, ws1, 0.0, 0.0, pp, same, act, cd, ws, D, h, L, f, acc, tau)
+        else:
+            r, _fin, _e = _try_dop853(t, x, 0.0, W, ws1, ws1, 0.0, 0.0, pp, same, act, cd, ws, D, h, L, f, acc,
+                                      tau)
+        for i in range(x.shape[0]):
+            out[i] = W[0, i]
+        return r
+    return _eval
+
+
+_eval_dp5 = _make_eval(M_DP5)
+_eval_dop853 = _make_eval(M_DOP853)
+
+
 @njit(cache=True, error_model="numpy")
-def _dense_dop853(t, x, xn, hs, K, F, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau):
-    """The three extra stages of DOP853's dense output and its coefficients F (7, m)."""
+def _dense_dop853(t, x, xn, hs, K, F, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, W, ws1):
+    """The three extra stages of DOP853's dense output and its coefficients F (7, m); W, ws1 scratch."""
     m = x.shape[0]
     for s in range(13, 16):
         row = s - 13
@@ -400,7 +437,7 @@ def _dense_dop853(t, x, xn, hs, K, F, xs, pp, same, act, cd, ws, D, h, L, f, acc
             for j in range(s):
                 a += _AX8[row, j] * K[j, i]
             xs[i] = x[i] + hs * a
-        rhs_call(t + _CX8[row] * hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[s])
+        _eval_dop853(t + _CX8[row] * hs, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, W, ws1, K[s])
     for i in range(m):
         dy = xn[i] - x[i]
         F[0, i] = dy
@@ -454,6 +491,8 @@ def _make_simulate(method):
         tau = np.empty(nu)
         tau_n = np.empty(nu)           # the torques at the end of the accepted step
         K = np.empty((16, m))          # stages (DP5: 7, DOP853: 13 and 3 for the dense output)
+        W = np.empty((16, m))          # scratch of the single evaluations (_eval)
+        ws1 = np.empty(m)
         F = np.empty((7, m))           # DOP853 dense-output coefficients
         xs = np.empty(m)
         xn = np.empty(m)
@@ -472,7 +511,10 @@ def _make_simulate(method):
         npts = 1
         nev = 0
         status = ST_RUNNING
-        r = rhs_call(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[0])
+        if method == M_DP5:
+            r = _eval_dp5(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, W, ws1, K[0])
+        else:
+            r = _eval_dop853(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, W, ws1, K[0])
         stats[0] += 1
         for a in range(nu):
             U[0, a] = tau[a]
@@ -606,7 +648,7 @@ def _make_simulate(method):
                     continue
                 if method == M_DOP853:       # (a test of the constant alone: DP5's build never compiles this call)
                     if not dense:
-                        _dense_dop853(t, x, xn, hs, K, F, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau)
+                        _dense_dop853(t, x, xn, hs, K, F, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, W, ws1)
                         stats[0] += 3
                         dense = True
                 s = _locate(method, gi, x, hs, K, F, pp, c, ground, gk, gp, go, xs)
@@ -630,7 +672,10 @@ def _make_simulate(method):
                     x[i] = xs[i]
                     X[npts, i] = x[i]
                 T[npts] = t
-                rhs_call(t, X[npts], pp, same, act, cd, ws, D, h, L, f, acc, tau, xs)
+                if method == M_DP5:
+                    _eval_dp5(t, X[npts], pp, same, act, cd, ws, D, h, L, f, acc, tau, W, ws1, xs)
+                else:
+                    _eval_dop853(t, X[npts], pp, same, act, cd, ws, D, h, L, f, acc, tau, W, ws1, xs)
                 for a in range(nu):
                     U[npts, a] = tau[a]
                 npts += 1
@@ -678,40 +723,52 @@ simulate_dp5 = _make_simulate(M_DP5)
 simulate_dop853 = _make_simulate(M_DOP853)
 
 
-@njit(cache=True, error_model="numpy")
-def along(T, X, npts, pp, same, act, cd):
-    """At stored states: torques (m, npts), outputs and their rates (k, npts), decoupling
-    term (npts,) and the plant's accelerations ddq (N, npts)."""
-    n = N
-    nu = act.shape[0]
-    k = n_outputs(cd)
-    ws = make_work(cd)
-    D = np.empty((n, n))
-    L = np.empty((n, n))
-    h = np.empty(n)
-    f = np.empty(n)
-    acc = np.empty(n)
-    tau = np.empty(nu)
-    y = np.empty(k)
-    dy = np.empty(k)
-    xd = np.empty(2 * n)
-    U = np.empty((nu, npts))
-    E = np.empty((k, npts))
-    dE = np.empty((k, npts))
-    A = np.empty((n, npts))
-    den = np.empty(npts)
-    for j in range(npts):
-        x = X[j]
-        rhs_call(T[j], x, pp, same, act, cd, ws, D, h, L, f, acc, tau, xd)
-        den[j] = outputs(T[j], x, cd, ws, y, dy)
-        for a in range(nu):
-            U[a, j] = tau[a]
-        for a in range(k):
-            E[a, j] = y[a]
-            dE[a, j] = dy[a]
-        for i in range(n):
-            A[i, j] = xd[n + i]
-    return U, E, dE, den, A
+def _make_along(method):
+    """:func:`along` for one integrator (its evaluations are that integrator's trial step's, :func:`_eval`)."""
+    @njit(cache=True, error_model="numpy")
+    def along(T, X, npts, pp, same, act, cd):
+        """At stored states: torques (m, npts), outputs and their rates (k, npts), decoupling
+        term (npts,) and the plant's accelerations ddq (N, npts)."""
+        n = N
+        nu = act.shape[0]
+        k = n_outputs(cd)
+        ws = make_work(cd)
+        D = np.empty((n, n))
+        L = np.empty((n, n))
+        h = np.empty(n)
+        f = np.empty(n)
+        acc = np.empty(n)
+        tau = np.empty(nu)
+        y = np.empty(k)
+        dy = np.empty(k)
+        xd = np.empty(2 * n)
+        W = np.empty((16, 2 * n))
+        ws1 = np.empty(2 * n)
+        U = np.empty((nu, npts))
+        E = np.empty((k, npts))
+        dE = np.empty((k, npts))
+        A = np.empty((n, npts))
+        den = np.empty(npts)
+        for j in range(npts):
+            x = X[j]
+            if method == M_DP5:
+                _eval_dp5(T[j], x, pp, same, act, cd, ws, D, h, L, f, acc, tau, W, ws1, xd)
+            else:
+                _eval_dop853(T[j], x, pp, same, act, cd, ws, D, h, L, f, acc, tau, W, ws1, xd)
+            den[j] = outputs(T[j], x, cd, ws, y, dy)
+            for a in range(nu):
+                U[a, j] = tau[a]
+            for a in range(k):
+                E[a, j] = y[a]
+                dE[a, j] = dy[a]
+            for i in range(n):
+                A[i, j] = xd[n + i]
+        return U, E, dE, den, A
+    return along
+
+
+along_dp5 = _make_along(M_DP5)
+along_dop853 = _make_along(M_DOP853)
 
 
 # --- the batch: many runs of one module in one call, across the cores (numba threads)
@@ -800,6 +857,8 @@ def _make_batch_one(method):
         y = np.empty(k)
         dy = np.empty(k)
         xd = np.empty(m)
+        W = np.empty((16, m))
+        ws1 = np.empty(m)
         U = np.empty((nu, npts))
         FX = np.empty(npts)
         FY = np.empty(npts)
@@ -810,7 +869,10 @@ def _make_batch_one(method):
         for j in range(npts):
             x = X[j]
             if j == npts - 1:
-                rhs_call(T[j], x, pp, SAME[r], act, cd, ws, D, h, L, f, acc, tau, xd)
+                if method == M_DP5:
+                    _eval_dp5(T[j], x, pp, SAME[r], act, cd, ws, D, h, L, f, acc, tau, W, ws1, xd)
+                else:
+                    _eval_dop853(T[j], x, pp, SAME[r], act, cd, ws, D, h, L, f, acc, tau, W, ws1, xd)
                 outputs(T[j], x, cd, ws, y, dy)
                 for a in range(k):
                     FE[r, a] = y[a]

@@ -159,7 +159,8 @@ class PhaseSimulator:
         npts, T, X, code, nev, EC, ET, EX, EG, st, _U = self.integrate(x0, t0, t_max)
         T = T[:npts].copy()
         Xs = np.ascontiguousarray(X[:npts])
-        U, E, dE, den, A = self.mod.along(T, Xs, npts, self.plant.p, self.same, self.act, self.cd)
+        along = self.mod.along_dp5 if self.settings.integrator == "DP5" else self.mod.along_dop853
+        U, E, dE, den, A = along(T, Xs, npts, self.plant.p, self.same, self.act, self.cd)
         code = int(code)
         events = [(EVENT_NAMES[int(EC[i])], float(ET[i]), EX[i].copy()) for i in range(nev)]
         stats = {"nfev": int(st[0]), "accepted": int(st[1]), "rejected": int(st[2])}

@@ -14,6 +14,10 @@
 #   outputs(t, x, cd, ws, y, dy) -> den
 #                           after control() at the same state: outputs y, dy (k,) and the
 #                           decoupling term (nan when n/a)
+# and, optionally (the integrator template defaults it to False):
+#   REFCOUNT_FREE           True if control() and outputs() are inlined (inline="always"), allocate
+#                           nothing and call no object mode: the integrator's trial steps, guards and
+#                           event location are then compiled without reference counting (faster)
 #
 # Controller data cd = (pc, idx, k1, k2, c, ui, br, nbr, cf, law):
 #   pc (P,) packed parameters of the controller's model; idx (k,) int64 constrained (= actuated)
@@ -36,6 +40,7 @@ import numpy as np
 from numba import njit
 
 REUSES_MODEL = True
+REFCOUNT_FREE = True     # inlined, allocating nothing: the integrator's hot path needs no reference counts
 
 
 @njit(cache=True, error_model="numpy")

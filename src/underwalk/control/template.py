@@ -3,7 +3,10 @@
 Write a numba source file with the plug-in interface (documented at the top of
 ``underwalk/control/_vc_template.py``): ``REUSES_MODEL``, ``make_work(cd)``,
 ``n_outputs(cd)``, ``control(t, x, cd, ws, D, h, tau) -> r`` and
-``outputs(t, x, cd, ws, y, dy) -> den``. The file may use the model's generated
+``outputs(t, x, cd, ws, y, dy) -> den``, and optionally ``REFCOUNT_FREE = True``
+where those functions are ``inline="always"``, allocate nothing and use no object
+mode (the simulator's hot path then runs without reference counting: faster,
+docs/benchmarks.md; leave it out otherwise). The file may use the model's generated
 kernels (``N``, ``mass_bias_into``, ``forward_dynamics_into``, ``foot_state``,
 ...) and ``eval_packed``, which its header imports. The hybrid simulator compiles
 it with its integrator, so no Python runs per step; ``controller(t, q, dq)``

@@ -24,6 +24,7 @@ import numpy as np
 from numba import njit
 
 REUSES_MODEL = True
+REFCOUNT_FREE = True     # allocating nothing, no object mode: the integrator's hot path needs no reference counts
 
 
 @njit(cache=True, error_model="numpy")

@@ -120,8 +120,24 @@ _D8 = np.ascontiguousarray(_DOP853.D, dtype=np.float64)            # (4, 16)
 M_DP5 = 5
 M_DOP853 = 8
 
+# the optional items of the plug-in interface (see _vc_template.py): a controller that finds its own
+# model's closed-loop accelerations sets CONTROL_ACC and defines control_acc; the others get these
+CONTROL_ACC = globals().get("CONTROL_ACC", False)
+if "control_acc" not in globals():
+    @njit(cache=True, error_model="numpy", inline="always")
+    def control_acc(cd, ws, acc):
+        return False
 
-@njit(cache=True, error_model="numpy")
+# REFCOUNT_FREE (a controller's promise: its functions are inlined, allocate nothing and call no object
+# mode) compiles the trial steps, the guards and the event location without numba's reference counting
+# (_nrt=False). The arrays they get are their caller's, alive for the whole call, so counting their
+# references is pure cost: every inlined layer (rhs, control, the model's kernels) counted each array
+# argument on every evaluation, about half of the closed loop's time (docs/benchmarks.md). The functions
+# that allocate (simulate, along, the batch) keep it.
+_REFCOUNTS = not globals().get("REFCOUNT_FREE", False)
+
+
+@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
 def _plant_other(x, tau, pp, acc):
     """acc = D^-1 (B tau - h) of the plant with its own parameters (not inlined: one copy of the model)."""
     n = N
@@ -134,12 +150,14 @@ def rhs(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, out):
 
     The plant is the full model driven by the torques: D(q) ddq = B tau - h. When the
     controller leaves its model's D, h behind and that model's parameters are the plant's
-    (``same``), they are reused for the plant.
+    (``same``), they are reused for the plant; and where the controller has found that
+    system's solution itself (``CONTROL_ACC``, ``control_acc``), the plant takes it.
     """
     n = N
     r = control(t, x, cd, ws, D, h, tau)
     if REUSES_MODEL and same:
-        plant_solve_into(D, h, tau, acc)
+        if not (CONTROL_ACC and control_acc(cd, ws, acc)):
+            plant_solve_into(D, h, tau, acc)
     else:
         _plant_other(x, tau, pp, acc)
     for i in range(n):
@@ -148,7 +166,7 @@ def rhs(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, out):
     return r
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
 def _foot(x, pp):
     """The swing foot's position and velocity at state x: the generated foot_state, compiled once and called.
 
@@ -160,13 +178,13 @@ def _foot(x, pp):
     return foot_state(x[:n], x[n:], pp)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
 def _joint(x, pp, j):
     """The position of joint point j at state x (the generated joint_point, compiled once and called)."""
     return joint_point(x[:N], pp, j)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
 def guard_value(gi, x, pp, c, ground, gk, gp):
     """Value of guard gi at state x."""
     n = N
@@ -188,7 +206,7 @@ def guard_value(gi, x, pp, c, ground, gk, gp):
     return s - gp[gi, GP_OFFSET]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
 def guard_values(x, pp, c, ground, gk, gp, out):
     """Values of all guards at state x (as :func:`guard_value`; the swing foot's position computed once).
 
@@ -209,7 +227,7 @@ def guard_values(x, pp, c, ground, gk, gp, out):
             out[gi] = guard_value(gi, x, pp, c, ground, gk, gp)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
 def guard_active(gi, x, pp, ground, gk, gp, with_velocity):
     """The activity condition of guard gi at state x."""
     w = gk[gi, GK_WINDOW]
@@ -227,7 +245,7 @@ def guard_active(gi, x, pp, ground, gk, gp, with_velocity):
     return vx * ground[1] + vy * ground[0] < 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
 def _interp(method, x0, hstep, K, F, s, out):
     """The dense output at fraction s of the step from x0: Shampine's quartic (DP5), degree 7 (DOP853)."""
     m = x0.shape[0]
@@ -252,7 +270,7 @@ def _interp(method, x0, hstep, K, F, s, out):
         out[i] = y + x0[i]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
 def _locate(method, gi, x0, hstep, K, F, pp, c, ground, gk, gp, g0, xs):
     """Root in s of guard gi on the dense output over the step (Illinois, ~1e-15 in s)."""
     a, b = 0.0, 1.0
@@ -287,7 +305,7 @@ def _locate(method, gi, x0, hstep, K, F, pp, c, ground, gk, gp, g0, xs):
     return cc
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
 def _try_dp5(t, x, hs, K, xs, xn, rtol, atol, pp, same, act, cd, ws, D, h, L, f, acc, tau):
     """One Dormand-Prince 5(4) trial step: xn, K[1..6]; returns (min |health|, health finite, error norm).
 
@@ -344,7 +362,7 @@ def _try_dp5(t, x, hs, K, xs, xn, rtol, atol, pp, same, act, cd, ws, D, h, L, f,
     return rmin, math.isfinite(rsum), enorm
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
 def _try_dop853(t, x, hs, K, xs, xn, rtol, atol, pp, same, act, cd, ws, D, h, L, f, acc, tau):
     """One DOP853 trial step: xn, K[1..12]; returns (min |health|, health finite, error norm).
 
@@ -404,7 +422,7 @@ def _try_dop853(t, x, hs, K, xs, xn, rtol, atol, pp, same, act, cd, ws, D, h, L,
 
 def _make_eval(method):
     """:func:`_eval` for one integrator: the closed loop evaluated by that integrator's trial step."""
-    @njit(cache=True, error_model="numpy")
+    @njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
     def _eval(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, W, ws1, out):
         """x' = f(t, x) of the closed loop into ``out``; returns the controller's health number.
 
@@ -426,7 +444,7 @@ _eval_dp5 = _make_eval(M_DP5)
 _eval_dop853 = _make_eval(M_DOP853)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
 def _dense_dop853(t, x, xn, hs, K, F, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, W, ws1):
     """The three extra stages of DOP853's dense output and its coefficients F (7, m); W, ws1 scratch."""
     m = x.shape[0]

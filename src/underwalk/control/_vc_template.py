@@ -14,10 +14,15 @@
 #   outputs(t, x, cd, ws, y, dy) -> den
 #                           after control() at the same state: outputs y, dy (k,) and the
 #                           decoupling term (nan when n/a)
-# and, optionally (the integrator template defaults it to False):
+# and, optionally (the integrator template defaults them to False / none):
 #   REFCOUNT_FREE           True if control() and outputs() are inlined (inline="always"), allocate
 #                           nothing and call no object mode: the integrator's trial steps, guards and
 #                           event location are then compiled without reference counting (faster)
+#   CONTROL_ACC             True if control() also finds the accelerations of its model's closed loop
+#   control_acc(cd, ws, acc) -> bool
+#                           after control(): fills acc (N,) with them and returns True where they
+#                           are the solution of the plant's D ddq + h = B tau (its model's D, h and
+#                           the torques just computed), else False (the plant then solves it itself)
 #
 # Controller data cd = (pc, idx, k1, k2, c, ui, br, nbr, cf, law):
 #   pc (P,) packed parameters of the controller's model; idx (k,) int64 constrained (= actuated)
@@ -33,6 +38,11 @@
 #   w_a    = Phi_a'' dth^2 - k1_a e_a - k2_a de_a,  ddq_a = w_a + Phi_a' ddth,
 #   ddq_u  = (ddth - sum_a c_a ddq_a) / c_u,          gen_a = (D ddq + h)_a,
 # which for c = e_u is exactly the thesis's (4.9) (and the same floating-point operations).
+# These ddq solve D ddq + h = B tau exactly (in exact arithmetic) whenever no motor acts on q_u
+# (B's row u is zero): the actuated rows by the definition of gen, row u by that of ddth. So where
+# the plant is the controller's model (REUSES_MODEL and the simulator's `same`), control_acc hands
+# them to the plant instead of a second solve (a Cholesky factorization: a third of the RHS); the
+# two agree to round-off (tests/test_control_acc.py).
 # The motor torques are tau = gen where every motor turns its own joint (MOTOR_IDENTITY), else
 # tau = MOTOR_INV gen (the motor map of the model's generated module: (B tau)[idx] = gen).
 
@@ -41,12 +51,15 @@ from numba import njit
 
 REUSES_MODEL = True
 REFCOUNT_FREE = True     # inlined, allocating nothing: the integrator's hot path needs no reference counts
+CONTROL_ACC = True
+#: the coordinates no motor acts on (zero columns of MOTOR_S: B = MOTOR_S^T has a zero row there)
+_UNDRIVEN = np.array([not np.any(MOTOR_S[:, i] != 0.0) for i in range(N)])
 
 
 @njit(cache=True, error_model="numpy")
 def make_work(cd):
     k = cd[1].shape[0]
-    return (np.empty(k), np.empty(k), np.empty(k), np.empty(k), np.empty(3), np.empty(k))
+    return (np.empty(k), np.empty(k), np.empty(k), np.empty(k), np.empty(3), np.empty(k), np.empty(N))
 
 
 @njit(cache=True, error_model="numpy")
@@ -68,7 +81,7 @@ def _finite_time(e, de, alpha, eps):
 @njit(cache=True, error_model="numpy", inline="always")
 def control(t, x, cd, ws, D, h, tau):
     pc, idx, k1, k2, c, ui, br, nbr, cf, law = cd
-    phi, dphi, ddphi, w, sc, gen = ws
+    phi, dphi, ddphi, w, sc, gen, dd = ws
     n = N
     k = idx.shape[0]
     q = x[:n]
@@ -105,11 +118,14 @@ def control(t, x, cd, ws, D, h, tau):
     for a in range(k):
         cdd += c[idx[a]] * (w[a] + dphi[a] * ddth)
     ddqu = (ddth - cdd) / cu
+    dd[u] = ddqu
+    for a in range(k):
+        dd[idx[a]] = w[a] + dphi[a] * ddth
     for a in range(k):
         j = idx[a]
         s = D[j, u] * ddqu + h[j]
         for b in range(k):
-            s += D[j, idx[b]] * (w[b] + dphi[b] * ddth)
+            s += D[j, idx[b]] * dd[idx[b]]
         gen[a] = s
     # the motor torques: the generalized forces themselves, or through the motor map (B u)[idx] = gen
     if MOTOR_IDENTITY:
@@ -128,9 +144,19 @@ def control(t, x, cd, ws, D, h, tau):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def control_acc(cd, ws, acc):
+    if not _UNDRIVEN[cd[5][0]]:
+        return False
+    dd = ws[6]
+    for i in range(N):
+        acc[i] = dd[i]
+    return True
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def outputs(t, x, cd, ws, y, dy):
     idx = cd[1]
-    phi, dphi, ddphi, w, sc, gen = ws
+    phi, dphi, ddphi, w, sc, gen, dd = ws
     n = N
     for a in range(idx.shape[0]):
         y[a] = x[idx[a]] - phi[a]

@@ -8,10 +8,15 @@ Compares, in the same run:
 * underwalk ``Simulator.run`` (compiled controller + model + Dormand-Prince
   with event location, plus the Python that builds the result);
 * underwalk ``Simulator.integrate`` (the compiled call alone);
-* the compiled call with every event switched off (the cost of events).
+* the compiled call with every event switched off (the cost of events);
+* the closed loop's right-hand side alone: the build's ``rhs`` inlined in a
+  compiled loop without reference counts (as the trial step's stage loop holds
+  it) over the step's stored states, against one call of the baseline's NumPy
+  right-hand side.
 
 Run: ``python bench/bench_step.py [--json]``. Targets: >= 300x the baseline
-(issue 3) and >= 450x, one step <= 0.2 ms (issue 7), events <= 20 % extra.
+(issue 3) and >= 450x, one step <= 0.2 ms, the RHS <= 0.2 us (issue 7), events
+<= 20 % extra.
 """
 
 from __future__ import annotations
@@ -80,7 +85,33 @@ def naive_setup(model, cset, q0, dq0, K):
     def run():
         return solve_ivp(rhs, (0, 0.25), np.r_[q0, dq0], method="RK45", rtol=1e-9, atol=1e-9,
                          events=strike)
+    run.rhs = rhs
     return run
+
+
+def compiled_rhs_time(phase, X):
+    """Seconds per evaluation of ``phase``'s closed loop (its build's ``rhs``, inlined as in the trial step's
+    stage loop) over the states X (N, 2n)."""
+    from numba import njit
+
+    mod = phase.mod
+    rhs = mod.rhs
+
+    # no reference counts, as in the simulator's hot path (the controller template's REFCOUNT_FREE)
+    @njit(_nrt=False, error_model="numpy")
+    def loop(X, reps, pp, same, act, cd, ws, D, h, L, f, acc, tau, out):
+        s = 0.0
+        for _ in range(reps):
+            for j in range(X.shape[0]):
+                s += rhs(0.0, X[j], pp, same, act, cd, ws, D, h, L, f, acc, tau, out) + out[-1]
+        return s
+
+    n = phase.plant.n
+    arrays = (mod.make_work(phase.cd), np.empty((n, n)), np.empty(n), np.empty((n, n)), np.empty(n), np.empty(n),
+              np.empty(phase.act.shape[0]), np.empty(2 * n))
+    reps = 50
+    t = median_time(lambda: loop(X, reps, phase.plant.p, phase.same, phase.act, phase.cd, *arrays), number=1)
+    return t / (reps * X.shape[0])
 
 
 def main(argv=None):
@@ -122,6 +153,10 @@ def main(argv=None):
     r8 = ph8.run(q0, dq0, 0.25)
     t8 = median_time(lambda: ph8.integrate(x0, 0.0, 0.25))
     rows.append(("underwalk compiled integrate, DOP853, no step cap", t8, r8.stats["nfev"]))
+    # the right-hand side alone, over the step's stored states
+    X = np.ascontiguousarray(sim.phase.run(q0, dq0, 0.25).x.T)
+    t_rhs = compiled_rhs_time(sim.phase, X)
+    t_rhs_naive = median_time(lambda: [naive.rhs(0.0, x) for x in X[:40]], repeat=5) / 40
     out = {
         "machine": {"platform": platform.platform(), "python": platform.python_version(),
                     "cpus": os.cpu_count()},
@@ -129,6 +164,7 @@ def main(argv=None):
         "baseline_t_end": float(ref.t_events[0][0]) if ref.t_events[0].size else None,
         "rows": [{"what": w, "seconds": t, "nfev": n, "speedup": t_naive / t} for w, t, n in rows],
         "event_overhead": t_int / t_quiet - 1,
+        "rhs": {"seconds": t_rhs, "baseline_seconds": t_rhs_naive, "speedup": t_rhs_naive / t_rhs},
     }
     if args.json:
         print(json.dumps(out, indent=2))
@@ -138,6 +174,9 @@ def main(argv=None):
     print(f"{'':48s} {'time':>12s} {'nfev':>6s} {'vs baseline':>12s}")
     for r in out["rows"]:
         print(f"{r['what']:48s} {r['seconds'] * 1e3:9.3f} ms {r['nfev']:6d} {r['speedup']:10.0f}x")
+    rh = out["rhs"]
+    print(f"{'closed-loop RHS, one evaluation (baseline: 1 call)':48s} {rh['seconds'] * 1e6:9.3f} us"
+          f" {'':6s} {rh['speedup']:10.0f}x   (baseline {rh['baseline_seconds'] * 1e6:.1f} us)")
     print(f"event detection overhead: {out['event_overhead'] * 100:+.1f}% (target <= 20%)")
     s = out["rows"][1]["speedup"]
     print(f"target >= 300x for Simulator.run: {'PASS' if s >= 300 else 'MISS'} ({s:.0f}x)")
@@ -145,6 +184,7 @@ def main(argv=None):
     fastest = min(r["seconds"] for r in out["rows"][1:])
     print(f"target >= 450x and <= 0.2 ms for one step: {'PASS' if best >= 450 and fastest <= 2e-4 else 'MISS'}"
           f" ({best:.0f}x, {fastest * 1e3:.3f} ms)")
+    print(f"target <= 0.2 us for the RHS: {'PASS' if rh['seconds'] <= 2e-7 else 'MISS'} ({rh['seconds'] * 1e6:.3f} us)")
     return 0
 
 

@@ -285,6 +285,25 @@ def test_user_template_controller_matches_python(ctu, tmp_path):
         TemplateController(ctu, tmp_path / "missing.py", ())
 
 
+def test_a_template_that_breaks_its_refcount_free_promise_gets_one_message(ctu, tmp_path):
+    # REFCOUNT_FREE = True compiles the integrator's hot path without reference counts, where numba cannot
+    # allocate: a control() that does is refused at its first run with one message naming the file and the
+    # promise (not numba's page of typing errors)
+    from underwalk.control import TemplateController
+
+    src = PD_TEMPLATE.replace("REUSES_MODEL = False", "REUSES_MODEL = False\nREFCOUNT_FREE = True")
+    src = src.replace("@njit(cache=True)\ndef control", "@njit(cache=True, inline=\"always\")\ndef control")
+    src = src.replace("    idx, ref, kp, kd = cd\n", "    idx, ref, kp, kd = cd\n    scratch = np.empty(idx.shape[0])\n")
+    src = src.replace("x[N + idx[a]]\n", "x[N + idx[a]]\n        scratch[a] = tau[a]\n")
+    assert "scratch[a] = tau[a]" in src and "REFCOUNT_FREE = True" in src
+    path = tmp_path / "my_pd_alloc.py"
+    path.write_text(src)
+    idx = np.array(ctu.actuated_indices, dtype=np.int64)
+    ctrl = TemplateController(ctu, path, (idx, np.zeros(3), np.array([50.0]), np.array([5.0])))
+    with pytest.raises(uw.ConfigError, match=r"my_pd_alloc\.py: numba cannot compile it.*REFCOUNT_FREE = True"):
+        PhaseSimulator(ctu, ctrl, [], Settings()).run(np.array([0.05, 3.1, -0.05, 0.1]), np.zeros(4), 0.1)
+
+
 def test_overflowing_start_ends_at_once(cg):
     # dq = 1e308 squares to inf in the first evaluation: the phase ends as diverged at t = 0 (it used to spin on
     # a NaN step size); the walk reports that, not a stance-check status computed from non-finite forces

@@ -62,6 +62,11 @@ class Controller:
         """Whether the plant may reuse the controller's D(q), h(q, dq) (same parameters)."""
         return self.model is not None and bool(np.array_equal(self.model.p, plant.p))
 
+    def compile_error(self, exc: Exception) -> Exception | None:
+        """The error to raise when numba cannot compile this controller's template with the integrator
+        (None: re-raise numba's own; the built-in templates are tested and a failure there is a bug)."""
+        return None
+
     def all_templates(self) -> tuple:
         """The template files of this controller, in order (the last provides the plug-in interface)."""
         return tuple(self.templates or (self.template,))

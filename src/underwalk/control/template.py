@@ -36,11 +36,12 @@ Example (a PD controller holding the actuated joints at set points)::
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import ParameterError
+from ..errors import ConfigError, ParameterError
 from .base import Controller
 
 __all__ = ["TemplateController"]
@@ -85,6 +86,19 @@ class TemplateController(Controller):
 
     def data(self, plant) -> tuple:
         return self._data
+
+    def compile_error(self, exc: Exception) -> Exception:
+        """numba's compile error for this template as one message naming the file (and what
+        ``REFCOUNT_FREE`` forbids, when the template sets it)."""
+        lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+        why = "; ".join(lines[:3])
+        why = why if len(why) <= 400 else why[:400] + " ..."
+        hint = ""
+        if re.search(r"^REFCOUNT_FREE\s*=\s*True", self.template.read_text(), re.M):
+            hint = (" The template sets REFCOUNT_FREE = True: its functions are then compiled without"
+                    " reference counting and may not allocate arrays (np.empty, ...) or use object mode;"
+                    " allocate in make_work, or leave REFCOUNT_FREE out.")
+        return ConfigError(f"template {self.template}: numba cannot compile it with the integrator: {why}.{hint}")
 
     def reuses_plant(self, plant) -> bool:
         return self._reuses and super().reuses_plant(plant)

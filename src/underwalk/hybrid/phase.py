@@ -147,8 +147,21 @@ class PhaseSimulator:
         s = self.settings
         # one compiled function per integrator: a build compiles only the one it runs
         simulate = self.mod.simulate_dp5 if s.integrator == "DP5" else self.mod.simulate_dop853
-        return simulate(x0, float(t0), float(t_max), s.rtol, s.atol, 0.0, s.max_step, self.plant.p, self.same,
-                        self.act, self.cd, self.c, self.ground, self.gk, self.gp, self.lim, s.max_points, 64)
+        return self._compiled(simulate, x0, float(t0), float(t_max), s.rtol, s.atol, 0.0, s.max_step,
+                              self.plant.p, self.same, self.act, self.cd, self.c, self.ground, self.gk, self.gp,
+                              self.lim, s.max_points, 64)
+
+    def _compiled(self, fn, *args):
+        """fn(*args), numba's compile errors of a user's template said as one message naming the file."""
+        from numba.core.errors import NumbaError
+
+        try:
+            return fn(*args)
+        except NumbaError as exc:
+            err = self.controller.compile_error(exc)
+            if err is None:
+                raise
+            raise err from None
 
     def run(self, q0, dq0, t_max: float, t0: float = 0.0) -> PhaseRun:
         """Integrate from ``(q0, dq0)`` at ``t0`` to a stopping guard or ``t_max`` [s]."""
@@ -160,7 +173,7 @@ class PhaseSimulator:
         T = T[:npts].copy()
         Xs = np.ascontiguousarray(X[:npts])
         along = self.mod.along_dp5 if self.settings.integrator == "DP5" else self.mod.along_dop853
-        U, E, dE, den, A = along(T, Xs, npts, self.plant.p, self.same, self.act, self.cd)
+        U, E, dE, den, A = self._compiled(along, T, Xs, npts, self.plant.p, self.same, self.act, self.cd)
         code = int(code)
         events = [(EVENT_NAMES[int(EC[i])], float(ET[i]), EX[i].copy()) for i in range(nev)]
         stats = {"nfev": int(st[0]), "accepted": int(st[1]), "rejected": int(st[2])}

@@ -26,6 +26,7 @@ import math
 
 import numpy as np
 from numba import njit, prange
+from numba.typed import List
 from scipy.integrate import DOP853 as _DOP853
 
 from underwalk.hybrid._metrics import clearance_of, effort_of
@@ -936,6 +937,24 @@ def _make_batch_one(method):
 
 _batch_one_dp5 = _make_batch_one(M_DP5)
 _batch_one_dop853 = _make_batch_one(M_DOP853)
+
+
+@njit(cache=True)
+def cd_list(cd):
+    """A typed list of controller data holding ``cd`` (for :func:`simulate_batch`'s CDS).
+
+    Built here, in cached compiled code, with :func:`cd_push` for the further runs: a ``numba.typed.List``
+    made from Python compiles its methods for the item type in every new process (0.85 s), uncached.
+    """
+    out = List()
+    out.append(cd)
+    return out
+
+
+@njit(cache=True)
+def cd_push(out, cd):
+    """Append one run's controller data to :func:`cd_list`'s list."""
+    out.append(cd)
 
 
 def _make_simulate_batch(method):

@@ -265,8 +265,6 @@ def run_phase_batch(phases, x0, t_max, *, t0: float = 0.0, strike_distance=0.05,
     target : array (R, n) or None
         End postures for the misalignment metric (rows of nan: no target).
     """
-    from numba import typed
-
     phases = list(phases)
     R = len(phases)
     if R == 0:
@@ -299,7 +297,11 @@ def run_phase_batch(phases, x0, t_max, *, t0: float = 0.0, strike_distance=0.05,
     GP = np.ascontiguousarray(np.stack([ph.gp for ph in phases]))
     # every run gets its own copy of its controller data: runs sharing a simulator would otherwise share its
     # arrays, and the threads would contend for the reference counts of the same arrays on every evaluation
-    CDS = typed.List([tuple(np.array(a, copy=True) for a in ph.cd) for ph in phases])
+    # (the list is built by the module's cached cd_list / cd_push: typed.List from Python would compile its
+    # methods anew in every process)
+    CDS = M.cd_list(tuple(np.array(a, copy=True) for a in first.cd))
+    for ph in phases[1:]:
+        M.cd_push(CDS, tuple(np.array(a, copy=True) for a in ph.cd))
     m = first.act.size
     k = int(M.n_outputs(first.cd))
     OI = np.zeros((R, M.BI_SIZE), dtype=np.int64)

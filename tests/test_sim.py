@@ -224,3 +224,17 @@ def test_diverged_messages_say_why(ctu, l4):
     over = load_scenario("thesis-lagrange4").run(stop_overrides={"foot_strike": False, "scuff": "continue"},
                                                  t_max=5.0)
     assert over.status == "fall" and "hip dropped below hip_min = 0.3 m" in over.message
+
+
+def test_the_dop853_coefficients_are_scipys():
+    # the integrator template reads DOP853's tables from a copy (underwalk/data/dop853.json) so that loading a
+    # simulator does not import scipy.integrate: the copy must be scipy's, number for number
+    import json
+    from importlib import resources
+
+    from scipy.integrate import DOP853
+
+    tab = json.loads((resources.files("underwalk") / "data" / "dop853.json").read_text())
+    for name in ("A", "B", "C", "E3", "E5", "A_EXTRA", "C_EXTRA", "D"):
+        ref = np.asarray(getattr(DOP853, name), dtype=np.float64)
+        assert np.array_equal(np.array(tab[name], dtype=np.float64), ref), name

@@ -22,12 +22,13 @@
 # an action (stop with a status, or record an event and go on); the resets (impact,
 # relabeling) are applied by the caller (underwalk.hybrid.walk) after a stopping guard.
 
+import json
 import math
+from importlib import resources
 
 import numpy as np
 from numba import njit, prange
 from numba.typed import List
-from scipy.integrate import DOP853 as _DOP853
 
 from underwalk.hybrid._metrics import clearance_of, effort_of
 
@@ -107,15 +108,18 @@ _P = np.array([
 
 
 # Dormand-Prince 8(5,3) (Hairer, Norsett, Wanner, Solving ODEs I, II.10): the coefficients of
-# scipy.integrate.DOP853 (public class attributes), frozen into the compiled code as constants.
-_A8 = np.ascontiguousarray(_DOP853.A, dtype=np.float64)            # (12, 12)
-_B8 = np.ascontiguousarray(_DOP853.B, dtype=np.float64)            # (12,)
-_C8 = np.ascontiguousarray(_DOP853.C, dtype=np.float64)            # (12,)
-_E3_8 = np.ascontiguousarray(_DOP853.E3, dtype=np.float64)         # (13,)
-_E5_8 = np.ascontiguousarray(_DOP853.E5, dtype=np.float64)         # (13,)
-_AX8 = np.ascontiguousarray(_DOP853.A_EXTRA, dtype=np.float64)     # (3, 16) the dense output's stages
-_CX8 = np.ascontiguousarray(_DOP853.C_EXTRA, dtype=np.float64)     # (3,)
-_D8 = np.ascontiguousarray(_DOP853.D, dtype=np.float64)            # (4, 16)
+# scipy.integrate.DOP853 (public class attributes), frozen into the compiled code as constants. They are
+# read from a copy in underwalk/data/dop853.json, which tests/test_sim.py checks against scipy's, because
+# importing scipy.integrate costs every process that loads a simulator a quarter of a second.
+_DOP853 = json.loads((resources.files("underwalk") / "data" / "dop853.json").read_text())
+_A8 = np.ascontiguousarray(_DOP853["A"], dtype=np.float64)            # (12, 12)
+_B8 = np.ascontiguousarray(_DOP853["B"], dtype=np.float64)            # (12,)
+_C8 = np.ascontiguousarray(_DOP853["C"], dtype=np.float64)            # (12,)
+_E3_8 = np.ascontiguousarray(_DOP853["E3"], dtype=np.float64)         # (13,)
+_E5_8 = np.ascontiguousarray(_DOP853["E5"], dtype=np.float64)         # (13,)
+_AX8 = np.ascontiguousarray(_DOP853["A_EXTRA"], dtype=np.float64)     # (3, 16) the dense output's stages
+_CX8 = np.ascontiguousarray(_DOP853["C_EXTRA"], dtype=np.float64)     # (3,)
+_D8 = np.ascontiguousarray(_DOP853["D"], dtype=np.float64)            # (4, 16)
 
 #: integrators: DP5 = Dormand-Prince 5(4) (scipy RK45), DOP853 = Dormand-Prince 8(5,3) (scipy DOP853)
 M_DP5 = 5

@@ -212,14 +212,15 @@ def guard_value(gi, x, pp, c, ground, gk, gp):
 
 
 @njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
-def guard_values(x, pp, c, ground, gk, gp, out):
+def guard_values(x, pp, c, ground, gk, gp, out, fxy):
     """Values of all guards at state x (as :func:`guard_value`; the swing foot's position computed once).
 
-    A guard that is off gets 0 (its value is never read).
+    A guard that is off gets 0 (its value is never read). ``fxy`` (2,) gets the swing foot's position
+    where a guard needed it, else nan (the batch's metrics take it from there).
     """
     have_foot = False
-    fx = 0.0
-    fy = 0.0
+    fx = np.nan
+    fy = np.nan
     for gi in range(gk.shape[0]):
         if gk[gi, GK_ACTION] == A_OFF:
             out[gi] = 0.0
@@ -230,6 +231,8 @@ def guard_values(x, pp, c, ground, gk, gp, out):
             out[gi] = fx * ground[1] + fy * ground[0] - gp[gi, GP_OFFSET]
         else:
             out[gi] = guard_value(gi, x, pp, c, ground, gk, gp)
+    fxy[0] = fx
+    fxy[1] = fy
 
 
 @njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
@@ -500,6 +503,8 @@ def _make_simulate(method):
         T = np.empty(cap)
         X = np.empty((cap, m))
         U = np.empty((cap, nu))
+        FXY = np.full((cap, 2), np.nan)   # the swing foot at the stored points, where the guards computed it
+        fxy = np.empty(2)
         EC = np.zeros(max_events, dtype=np.int64)
         EG = np.zeros(max_events, dtype=np.int64)
         ET = np.zeros(max_events)
@@ -542,14 +547,16 @@ def _make_simulate(method):
         for a in range(nu):
             U[0, a] = tau[a]
         if not math.isfinite(r):
-            return npts, T, X, ST_NON_FINITE, nev, EC, ET, EX, EG, stats, U
+            return npts, T, X, ST_NON_FINITE, nev, EC, ET, EX, EG, stats, U, FXY
         if abs(r) < sing_tol:
-            return npts, T, X, ST_SINGULAR, nev, EC, ET, EX, EG, stats, U
+            return npts, T, X, ST_SINGULAR, nev, EC, ET, EX, EG, stats, U, FXY
         for i in range(m):
             if not (math.isfinite(x[i]) and math.isfinite(K[0, i])):
                 # e.g. dq = 1e308: the squared velocities overflow at once
-                return npts, T, X, ST_NON_FINITE, nev, EC, ET, EX, EG, stats, U
-        guard_values(x, pp, c, ground, gk, gp, g_old)
+                return npts, T, X, ST_NON_FINITE, nev, EC, ET, EX, EG, stats, U, FXY
+        guard_values(x, pp, c, ground, gk, gp, g_old, fxy)
+        FXY[0, 0] = fxy[0]
+        FXY[0, 1] = fxy[1]
         # a start already past a guard that checks the start (e.g. the swing foot below the ground
         # outside the strike window: a scuff at t = 0)
         for gi in range(ng):
@@ -570,7 +577,7 @@ def _make_simulate(method):
                     EX[nev, i] = x[i]
                 nev += 1
             if gk[gi, GK_ACTION] == A_STOP:
-                return npts, T, X, gk[gi, GK_STATUS], nev, EC, ET, EX, EG, stats, U
+                return npts, T, X, gk[gi, GK_STATUS], nev, EC, ET, EX, EG, stats, U, FXY
 
         # initial step (Hairer's heuristic, as in scipy)
         if h_init > 0:
@@ -597,15 +604,19 @@ def _make_simulate(method):
                 T2 = np.empty(cap)
                 X2 = np.empty((cap, m))
                 U2 = np.empty((cap, nu))
+                FXY2 = np.full((cap, 2), np.nan)
                 for j in range(npts):
                     T2[j] = T[j]
                     for i in range(m):
                         X2[j, i] = X[j, i]
                     for a in range(nu):
                         U2[j, a] = U[j, a]
+                    FXY2[j, 0] = FXY[j, 0]
+                    FXY2[j, 1] = FXY[j, 1]
                 T = T2
                 X = X2
                 U = U2
+                FXY = FXY2
             if t_max - t < h_min_abs:
                 # what is left of the time limit is below the smallest step: the time limit is reached
                 status = ST_TIME_LIMIT
@@ -653,7 +664,7 @@ def _make_simulate(method):
                 tau_n[a] = tau[a]          # the last stage evaluated the step's end (DOP853's dense output may follow)
 
             # events on this step: the earliest stopping root wins; recording guards log their roots
-            guard_values(xn, pp, c, ground, gk, gp, g_new)
+            guard_values(xn, pp, c, ground, gk, gp, g_new, fxy)
             s_stop = 2.0
             g_stop = -1
             dense = method == M_DP5      # DOP853's dense output costs 3 more evaluations: only when needed
@@ -719,6 +730,8 @@ def _make_simulate(method):
             T[npts] = t
             for a in range(nu):
                 U[npts, a] = tau_n[a]
+            FXY[npts, 0] = fxy[0]
+            FXY[npts, 1] = fxy[1]
             npts += 1
             last = 6 if method == M_DP5 else 12     # first same as last
             for i in range(m):
@@ -736,7 +749,7 @@ def _make_simulate(method):
                 status = ST_TIME_LIMIT
                 break
             hs = h_next
-        return npts, T, X, status, nev, EC, ET, EX, EG, stats, U
+        return npts, T, X, status, nev, EC, ET, EX, EG, stats, U, FXY
 
     return simulate
 
@@ -847,11 +860,11 @@ def _make_batch_one(method):
         gk = gk.copy()
         lim = s[BS_VMAX:BS_MIN_STEP + 1].copy()
         if method == M_DP5:
-            npts, T, X, status, nev, EC, ET, EX, EG, st, US = simulate_dp5(
+            npts, T, X, status, nev, EC, ET, EX, EG, st, US, FXY = simulate_dp5(
                 X0[r].copy(), s[BS_T0], s[BS_T_MAX], s[BS_RTOL], s[BS_ATOL], s[BS_H_INIT], s[BS_H_MAX], pp, SAME[r],
                 act, cd, C[r].copy(), G[r].copy(), gk, GP[r].copy(), lim, max_points, max_events)
         else:
-            npts, T, X, status, nev, EC, ET, EX, EG, st, US = simulate_dop853(
+            npts, T, X, status, nev, EC, ET, EX, EG, st, US, FXY = simulate_dop853(
                 X0[r].copy(), s[BS_T0], s[BS_T_MAX], s[BS_RTOL], s[BS_ATOL], s[BS_H_INIT], s[BS_H_MAX], pp, SAME[r],
                 act, cd, C[r].copy(), G[r].copy(), gk, GP[r].copy(), lim, max_points, max_events)
         OI[r, BI_STATUS] = status
@@ -908,9 +921,13 @@ def _make_batch_one(method):
                 v = abs(x[n + i])
                 if v > PV[r, i] or v != v:
                     PV[r, i] = v
-            fx, fy, _vx, _vy = _foot(x, pp)     # (the position as foot_position computes it)
-            FX[j] = fx
-            FY[j] = fy
+            if FXY[j, 0] == FXY[j, 0]:         # the guards' foot at this point: the same call, the same state
+                FX[j] = FXY[j, 0]
+                FY[j] = FXY[j, 1]
+            else:
+                fx, fy, _vx, _vy = _foot(x, pp)     # (the position as foot_position computes it)
+                FX[j] = fx
+                FY[j] = fy
         last = npts - 1
         for i in range(m):
             XE[r, i] = X[last, i]

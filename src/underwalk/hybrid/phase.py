@@ -169,7 +169,7 @@ class PhaseSimulator:
         x0 = np.concatenate([_vec(q0, n, "q0"), _vec(dq0, n, "dq0")])
         if not (math.isfinite(t_max) and t_max > t0):
             raise ParameterError(f"t_max = {t_max!r} s: must be finite and > t0 = {t0!r}")
-        npts, T, X, code, nev, EC, ET, EX, EG, st, _U = self.integrate(x0, t0, t_max)
+        npts, T, X, code, nev, EC, ET, EX, EG, st, _U, _FXY = self.integrate(x0, t0, t_max)
         T = T[:npts].copy()
         Xs = np.ascontiguousarray(X[:npts])
         along = self.mod.along_dp5 if self.settings.integrator == "DP5" else self.mod.along_dop853

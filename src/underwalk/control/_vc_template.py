@@ -116,11 +116,10 @@ def control(t, x, cd, ws, D, h, tau):
     ddth = -num / den
     cdd = 0.0
     for a in range(k):
-        cdd += c[idx[a]] * (w[a] + dphi[a] * ddth)
+        dd[idx[a]] = w[a] + dphi[a] * ddth
+        cdd += c[idx[a]] * dd[idx[a]]
     ddqu = (ddth - cdd) / cu
     dd[u] = ddqu
-    for a in range(k):
-        dd[idx[a]] = w[a] + dphi[a] * ddth
     for a in range(k):
         j = idx[a]
         s = D[j, u] * ddqu + h[j]

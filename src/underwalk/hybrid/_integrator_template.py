@@ -22,14 +22,13 @@
 # an action (stop with a status, or record an event and go on); the resets (impact,
 # relabeling) are applied by the caller (underwalk.hybrid.walk) after a stopping guard.
 
-import json
 import math
-from importlib import resources
 
 import numpy as np
 from numba import njit, prange
 from numba.typed import List
 
+from underwalk.hybrid import _butcher
 from underwalk.hybrid._metrics import clearance_of, effort_of
 
 # --- guard table columns
@@ -75,51 +74,13 @@ ST_NON_FINITE = 9
 ST_STEP_COLLAPSE = 10
 ST_VELOCITY = 11
 
-_C2, _C3, _C4, _C5 = 1 / 5, 3 / 10, 4 / 5, 8 / 9
-_A21 = 1 / 5
-_A31, _A32 = 3 / 40, 9 / 40
-_A41, _A42, _A43 = 44 / 45, -56 / 15, 32 / 9
-_A51, _A52, _A53, _A54 = 19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729
-_A61, _A62, _A63, _A64, _A65 = 9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656
-_B1, _B3, _B4, _B5, _B6 = 35 / 384, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84
-_E1, _E3, _E4, _E5, _E6, _E7 = -71 / 57600, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40
-# the same coefficients as tables (row s: stage s), for the stepping loop
-_AT5 = np.array([
-    [0.0, 0.0, 0.0, 0.0, 0.0],
-    [_A21, 0.0, 0.0, 0.0, 0.0],
-    [_A31, _A32, 0.0, 0.0, 0.0],
-    [_A41, _A42, _A43, 0.0, 0.0],
-    [_A51, _A52, _A53, _A54, 0.0],
-    [_A61, _A62, _A63, _A64, _A65],
-])
-_BT5 = np.array([_B1, 0.0, _B3, _B4, _B5, _B6])
-_CT5 = np.array([0.0, _C2, _C3, _C4, _C5, 1.0, 1.0])
-_ET5 = np.array([_E1, 0.0, _E3, _E4, _E5, _E6, _E7])
-# Shampine's quartic dense output, as in scipy.integrate.RK45 (rows: stages, cols: s^1..s^4)
-_P = np.array([
-    [1.0, -8048581381 / 2820520608, 8663915743 / 2820520608, -12715105075 / 11282082432],
-    [0.0, 0.0, 0.0, 0.0],
-    [0.0, 131558114200 / 32700410799, -68118460800 / 10900136933, 87487479700 / 32700410799],
-    [0.0, -1754552775 / 470086768, 14199869525 / 1410260304, -10690763975 / 1880347072],
-    [0.0, 127303824393 / 49829197408, -318862633887 / 49829197408, 701980252875 / 199316789632],
-    [0.0, -282668133 / 205662961, 2019193451 / 616988883, -1453857185 / 822651844],
-    [0.0, 40617522 / 29380423, -110615467 / 29380423, 69997945 / 29380423],
-])
-
-
-# Dormand-Prince 8(5,3) (Hairer, Norsett, Wanner, Solving ODEs I, II.10): the coefficients of
-# scipy.integrate.DOP853 (public class attributes), frozen into the compiled code as constants. They are
-# read from a copy in underwalk/data/dop853.json, which tests/test_sim.py checks against scipy's, because
-# importing scipy.integrate costs every process that loads a simulator a quarter of a second.
-_DOP853 = json.loads((resources.files("underwalk") / "data" / "dop853.json").read_text())
-_A8 = np.ascontiguousarray(_DOP853["A"], dtype=np.float64)            # (12, 12)
-_B8 = np.ascontiguousarray(_DOP853["B"], dtype=np.float64)            # (12,)
-_C8 = np.ascontiguousarray(_DOP853["C"], dtype=np.float64)            # (12,)
-_E3_8 = np.ascontiguousarray(_DOP853["E3"], dtype=np.float64)         # (13,)
-_E5_8 = np.ascontiguousarray(_DOP853["E5"], dtype=np.float64)         # (13,)
-_AX8 = np.ascontiguousarray(_DOP853["A_EXTRA"], dtype=np.float64)     # (3, 16) the dense output's stages
-_CX8 = np.ascontiguousarray(_DOP853["C_EXTRA"], dtype=np.float64)     # (3,)
-_D8 = np.ascontiguousarray(_DOP853["D"], dtype=np.float64)            # (4, 16)
+# The Butcher tableaus of Dormand-Prince 5(4) and 8(5,3) (underwalk.hybrid._butcher), frozen into the
+# compiled code as constants: the dense output reads these tables; the trial steps are written out from
+# them (the marker below, filled by underwalk.hybrid.compiled).
+_P = _butcher.DP5["P"]                  # (7, 4) Shampine's quartic dense output
+_AX8 = _butcher.DOP853["A_EXTRA"]       # (3, 16) the stages of DOP853's dense output
+_CX8 = _butcher.DOP853["C_EXTRA"]       # (3,)
+_D8 = _butcher.DOP853["D"]              # (4, 16)
 
 #: integrators: DP5 = Dormand-Prince 5(4) (scipy RK45), DOP853 = Dormand-Prince 8(5,3) (scipy DOP853)
 M_DP5 = 5
@@ -313,119 +274,7 @@ def _locate(method, gi, x0, hstep, K, F, pp, c, ground, gk, gp, g0, xs):
     return cc
 
 
-@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
-def _try_dp5(t, x, hs, K, xs, xn, rtol, atol, pp, same, act, cd, ws, D, h, L, f, acc, tau):
-    """One Dormand-Prince 5(4) trial step: xn, K[1..6]; returns (min |health|, health finite, error norm).
-
-    Stage s = 6 evaluates at xn (first same as last). The sums run in the order of the
-    written-out formulas (zero coefficients add exact zeros), so the results are the same
-    floating-point numbers as those of the unrolled form.
-
-    ``hs == 0``: evaluate the closed loop once, at (t, x), into K[0], and return (health, finite, 0)
-    (:func:`_eval`). A step is never 0 (the integrator stops below ``min_step`` > 0), and the sentinel
-    keeps one signature (a flag argument, a constant at each call site, made numba compile the
-    function once per value). The stage loop holds the build's only inlined copy of the closed loop:
-    every other evaluation of a DP5 build comes here (each copy cost the cold build 4-5 s).
-    """
-    m = x.shape[0]
-    rmin = math.inf
-    rsum = 0.0
-    single = hs == 0.0
-    for s in range(0 if single else 1, 7):
-        if s == 0:
-            for i in range(m):
-                xs[i] = x[i]
-        elif s == 1:
-            for i in range(m):
-                xs[i] = x[i] + hs * _A21 * K[0, i]
-        elif s < 6:
-            for i in range(m):
-                a = 0.0
-                for j in range(s):
-                    a += _AT5[s, j] * K[j, i]
-                xs[i] = x[i] + hs * a
-        else:
-            for i in range(m):
-                a = 0.0
-                for j in range(6):
-                    a += _BT5[j] * K[j, i]
-                xn[i] = x[i] + hs * a
-        r = rhs(t + _CT5[s] * hs, xn if s == 6 else xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[s])
-        if single:
-            return r, math.isfinite(r), 0.0
-        rmin = min(rmin, abs(r))
-        rsum += r
-    enorm = 0.0
-    finite = True
-    for i in range(m):
-        a = 0.0
-        for j in range(7):
-            a += _ET5[j] * K[j, i]
-        err = hs * a
-        sc = atol + max(abs(x[i]), abs(xn[i])) * rtol
-        enorm += (err / sc) ** 2
-        if not math.isfinite(xn[i]) or not math.isfinite(K[6, i]):
-            finite = False
-    enorm = math.sqrt(enorm / m) if finite else math.inf
-    return rmin, math.isfinite(rsum), enorm
-
-
-@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
-def _try_dop853(t, x, hs, K, xs, xn, rtol, atol, pp, same, act, cd, ws, D, h, L, f, acc, tau):
-    """One DOP853 trial step: xn, K[1..12]; returns (min |health|, health finite, error norm).
-
-    The error norm is scipy's: the 5th- and 3rd-order estimates combined as
-    |h| e5^2 / sqrt((e5^2 + 0.01 e3^2) m). ``hs == 0``: one evaluation, as :func:`_try_dp5`'s.
-    """
-    m = x.shape[0]
-    rmin = math.inf
-    rsum = 0.0
-    single = hs == 0.0
-    for s in range(0 if single else 1, 13):
-        if s == 0:
-            for i in range(m):
-                xs[i] = x[i]
-            ts = t
-        elif s < 12:
-            for i in range(m):
-                a = 0.0
-                for j in range(s):
-                    a += _A8[s, j] * K[j, i]
-                xs[i] = x[i] + hs * a
-            ts = t + _C8[s] * hs
-        else:   # the solution, and its derivative (first same as last)
-            for i in range(m):
-                a = 0.0
-                for j in range(12):
-                    a += _B8[j] * K[j, i]
-                xn[i] = x[i] + hs * a
-            ts = t + hs
-        r = rhs(ts, xn if s == 12 else xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[s])
-        if single:
-            return r, math.isfinite(r), 0.0
-        rmin = min(rmin, abs(r))
-        rsum += r
-    e5 = 0.0
-    e3 = 0.0
-    finite = True
-    for i in range(m):
-        sc = atol + max(abs(x[i]), abs(xn[i])) * rtol
-        a5 = 0.0
-        a3 = 0.0
-        for j in range(13):
-            a5 += _E5_8[j] * K[j, i]
-            a3 += _E3_8[j] * K[j, i]
-        e5 += (a5 / sc) ** 2
-        e3 += (a3 / sc) ** 2
-        if not math.isfinite(xn[i]) or not math.isfinite(K[12, i]):
-            finite = False
-    if not finite:
-        enorm = math.inf
-    elif e5 == 0.0 and e3 == 0.0:
-        enorm = 0.0
-    else:
-        enorm = hs * e5 / math.sqrt((e5 + 0.01 * e3) * m)
-    return rmin, math.isfinite(rsum), enorm
+# @@TRIAL_STEPS@@ (underwalk.hybrid._butcher.trial_steps_source: _try_dp5, _try_dop853)
 
 
 def _make_eval(method):

@@ -1,7 +1,8 @@
 """Build (and cache) the compiled continuous phase for one model structure and controller kind.
 
 The module's source is the controller's template followed by
-``_integrator_template.py``, behind an import of the model's generated kernels
+``_integrator_template.py`` (its trial steps written out from the Butcher tableaus,
+:mod:`underwalk.hybrid._butcher`), behind an import of the model's generated kernels
 and of the constraint evaluator (:func:`underwalk.model.codegen.templated_module`),
 written to the code cache under a name hashing all of them; numba caches the
 machine code beside it. One module per (model structure, controller template).
@@ -14,6 +15,7 @@ from pathlib import Path
 
 from ..control.base import TEMPLATE_IMPORTS
 from ..model.codegen import templated_module
+from . import _butcher
 
 __all__ = ["phase_module", "INTEGRATOR_TEMPLATE"]
 
@@ -30,8 +32,9 @@ def phase_module(model, controller):
     templates = controller.all_templates()
     key = (model.kernel_path.stem, tuple(str(t) for t in templates))
     mod = templated_module(model, templates + (INTEGRATOR_TEMPLATE,), "underwalk_hyb", _IMPORTS,
-                           extra_sources=(_HERE.parent / "constraints" / "_compiled.py",
-                                          _HERE / "_metrics.py"))
+                           extra_sources=(_HERE.parent / "constraints" / "_compiled.py", _HERE / "_metrics.py",
+                                          _HERE / "_butcher.py", _HERE.parent / "data" / "dop853.json"),
+                           fill={"# @@TRIAL_STEPS@@": _butcher.trial_steps_source()})
     if key not in _SEEN and sys.stderr.isatty() and not _machine_code_cached(mod):
         # said on a terminal only: scripts and tests read stderr for messages of their own
         print(f"underwalk: compiling the simulator for {model.name} / {controller.name} (once, 15-30 s;"

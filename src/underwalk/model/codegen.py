@@ -961,10 +961,12 @@ def _load(name: str, make_text) -> tuple[object, Path, bool]:
 _TEMPLATED: dict = {}
 
 
-def templated_module(model, template, prefix: str, imports: str, extra_sources=()):
+def templated_module(model, template, prefix: str, imports: str, extra_sources=(), fill=None):
     """A compiled module built from a template for one model structure.
 
-    ``template`` is a path or a sequence of paths (concatenated in order).
+    ``template`` is a path or a sequence of paths (concatenated in order);
+    ``fill`` maps marker lines of the text (``# @@NAME@@ ...``) to generated
+    source put in their place (the integrator's written-out trial steps).
     The text gets a header that imports ``imports`` from the
     model's generated kernel module (and the constraint evaluator); it is
     written to the cache under a name hashing the model structure, the
@@ -974,11 +976,19 @@ def templated_module(model, template, prefix: str, imports: str, extra_sources=(
     """
     gen_name = model.kernel_path.stem
     templates = (template,) if isinstance(template, (str, Path)) else tuple(template)
-    key = (gen_name, tuple(str(t) for t in templates))
+    fill = dict(fill or {})
+    key = (gen_name, tuple(str(t) for t in templates), tuple(sorted(fill.items())))
     if key in _TEMPLATED:
         return _TEMPLATED[key]
     # several templates are concatenated in order (e.g. a controller, then the integrator that calls it)
     text = "\n\n".join(Path(t).read_text() for t in templates)
+    for marker, generated in fill.items():
+        lines = text.split("\n")
+        at = [i for i, line in enumerate(lines) if line.startswith(marker)]
+        if len(at) != 1:
+            raise CodegenError(f"{templates[-1]}: {len(at)} lines start with the marker {marker!r} (expected one)")
+        lines[at[0]] = generated
+        text = "\n".join(lines)
     template = templates[-1]
     h = hashlib.sha256()
     h.update(gen_name.encode())

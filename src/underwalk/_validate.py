@@ -124,7 +124,8 @@ def vector(value, what: str, n: int | None = None, *, min_len: int = 1, max_len:
         raise ParameterError(f"{what} = {show(value)}: must be a list of numbers")
     if max_len is not None and len(value) > max_len:
         raise ParameterError(f"{what}: {len(value)} entries, at most {max_len} allowed")
-    vals = [number(v, f"{what}[{i}]") for i, v in enumerate(value)]
+    # a plain finite float passes as it is (what number() returns for it); anything else goes through number()
+    vals = [v if type(v) is float and math.isfinite(v) else number(v, f"{what}[{i}]") for i, v in enumerate(value)]
     if n is not None and len(vals) != n:
         raise ParameterError(f"{what} has {len(vals)} entries, needs {n}")
     if len(vals) < min_len:

@@ -16,8 +16,9 @@
 #                           decoupling term (nan when n/a)
 # and, optionally (the integrator template defaults them to False / none):
 #   REFCOUNT_FREE           True if control() and outputs() are inlined (inline="always"), allocate
-#                           nothing and call no object mode: the integrator's trial steps, guards and
-#                           event location are then compiled without reference counting (faster)
+#                           nothing, call no object mode and only read cd: the integrator's trial steps,
+#                           guards and event location are then compiled without reference counting
+#                           (faster), and the runs of a batch that share a phase share one copy of cd
 #   CONTROL_ACC             True if control() also finds the accelerations of its model's closed loop
 #   control_acc(cd, ws, acc) -> bool
 #                           after control(): fills acc (N,) with them and returns True where they

@@ -270,7 +270,11 @@ def run_phase_batch(phases, x0, t_max, *, t0: float = 0.0, strike_distance=0.05,
     if R == 0:
         raise ParameterError("run_phase_batch: no phases")
     sig = batch_signature(phases[0])
+    checked = {id(phases[0])}            # runs share phases: each distinct one checked once
     for i, ph in enumerate(phases):
+        if id(ph) in checked:
+            continue
+        checked.add(id(ph))
         if batch_signature(ph) != sig:
             raise ParameterError(f"run_phase_batch: phase {i} has another module, guard table or integrator than"
                                  " phase 0 (group the runs by batch_signature)")
@@ -278,6 +282,15 @@ def run_phase_batch(phases, x0, t_max, *, t0: float = 0.0, strike_distance=0.05,
     M = first.mod                      # the column numbers BS_*, BI_*, BF_* are the template's
     n = first.plant.n
     x0 = np.ascontiguousarray(np.asarray(x0, dtype=np.float64).reshape(R, 2 * n))
+    # runs share phases (a study varies the start of a few simulators): the per-phase rows are built once per
+    # distinct phase and indexed by run
+    slot: dict = {}
+    uniq: list = []
+    for ph in phases:
+        if id(ph) not in slot:
+            slot[id(ph)] = len(uniq)
+            uniq.append(ph)
+    which = np.fromiter((slot[id(ph)] for ph in phases), dtype=np.int64, count=R)
     S = np.empty((R, M.BS_SIZE))
     S[:, M.BS_T0] = t0
     S[:, M.BS_T_MAX] = np.broadcast_to(np.asarray(t_max, dtype=np.float64), (R,))
@@ -286,22 +299,25 @@ def run_phase_batch(phases, x0, t_max, *, t0: float = 0.0, strike_distance=0.05,
     S[:, M.BS_STRIKE_DISTANCE] = np.broadcast_to(np.asarray(strike_distance, dtype=np.float64), (R,))
     TGT = np.full((R, n), np.nan) if target is None else np.ascontiguousarray(np.asarray(target, dtype=np.float64))
     S[:, M.BS_HAS_TARGET] = np.all(np.isfinite(TGT), axis=1)
-    for r, ph in enumerate(phases):
-        st = ph.settings
-        S[r, M.BS_RTOL], S[r, M.BS_ATOL], S[r, M.BS_H_INIT], S[r, M.BS_H_MAX] = st.rtol, st.atol, 0.0, st.max_step
-        S[r, M.BS_VMAX], S[r, M.BS_SING_TOL], S[r, M.BS_MIN_STEP] = st.max_velocity, st.singular_tol, st.min_step
-    PP = np.ascontiguousarray(np.stack([ph.plant.p for ph in phases]), dtype=np.float64)
-    SAME = np.array([ph.same for ph in phases], dtype=np.bool_)
-    C = np.ascontiguousarray(np.stack([ph.c for ph in phases]))
-    G = np.ascontiguousarray(np.stack([ph.ground for ph in phases]))
-    GP = np.ascontiguousarray(np.stack([ph.gp for ph in phases]))
-    # every run gets its own copy of its controller data: runs sharing a simulator would otherwise share its
-    # arrays, and the threads would contend for the reference counts of the same arrays on every evaluation
-    # (the list is built by the module's cached cd_list / cd_push: typed.List from Python would compile its
-    # methods anew in every process)
-    CDS = M.cd_list(tuple(np.array(a, copy=True) for a in first.cd))
-    for ph in phases[1:]:
-        M.cd_push(CDS, tuple(np.array(a, copy=True) for a in ph.cd))
+    cols = [M.BS_RTOL, M.BS_ATOL, M.BS_H_INIT, M.BS_H_MAX, M.BS_VMAX, M.BS_SING_TOL, M.BS_MIN_STEP]
+    per = np.array([[st.rtol, st.atol, 0.0, st.max_step, st.max_velocity, st.singular_tol, st.min_step]
+                    for st in (ph.settings for ph in uniq)], dtype=np.float64)
+    S[:, cols] = per[which]
+    PP = np.ascontiguousarray(np.stack([ph.plant.p for ph in uniq]).astype(np.float64, copy=False)[which])
+    SAME = np.array([ph.same for ph in uniq], dtype=np.bool_)[which]
+    C = np.ascontiguousarray(np.stack([ph.c for ph in uniq])[which])
+    G = np.ascontiguousarray(np.stack([ph.ground for ph in uniq])[which])
+    GP = np.ascontiguousarray(np.stack([ph.gp for ph in uniq])[which])
+    # the controller data of each run (the list is built by the module's cached cd_list / cd_push: typed.List
+    # from Python would compile its methods anew in every process). A controller whose hot path counts
+    # references (not REFCOUNT_FREE) gets a copy per run: the threads would otherwise contend for the counts
+    # of the same arrays on every evaluation. Without counts the runs of one phase share one copy (measured
+    # alike, /work/perfscripts/cdshare.py).
+    per_run = not getattr(M, "REFCOUNT_FREE", False)
+    own = [tuple(np.array(a, copy=True) for a in ph.cd) for ph in uniq]
+    CDS = M.cd_list(own[which[0]] if not per_run else tuple(np.array(a, copy=True) for a in own[which[0]]))
+    for u in which[1:]:
+        M.cd_push(CDS, tuple(np.array(a, copy=True) for a in own[u]) if per_run else own[u])
     m = first.act.size
     k = int(M.n_outputs(first.cd))
     OI = np.zeros((R, M.BI_SIZE), dtype=np.int64)

@@ -224,8 +224,13 @@ def run_prepared(prepared: list[Prepared], scenario: str = "") -> BatchResult:
         raise ConfigError(f"{scenario or 'batch'}: no points to run")
     n = prepared[0].sim.model.n
     kinds: dict = {}
+    sigs: dict = {}           # runs share simulators: one signature per phase (10 us each)
     for r, pr in enumerate(prepared):
-        kinds.setdefault(batch_signature(pr.sim.phase), []).append(r)
+        ph = pr.sim.phase
+        sig = sigs.get(id(ph))
+        if sig is None:
+            sig = sigs[id(ph)] = batch_signature(ph)
+        kinds.setdefault(sig, []).append(r)
     status = np.empty(R, dtype=object)
     message = [""] * R
     cols = {name: np.empty(R) for name in ("t_end", "step_length", "min_clearance", "misalignment_max", "effort",

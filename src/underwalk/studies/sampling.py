@@ -49,6 +49,7 @@ Nothing is evaluated: paths and values are parsed by regular expressions.
 from __future__ import annotations
 
 import copy
+import functools
 import itertools
 import json
 import math
@@ -129,6 +130,17 @@ def parse_path(path: str, what: str = "--set") -> tuple[Token, ...]:
     ConfigError
         Malformed path (the message shows the form).
     """
+    if isinstance(path, str) and isinstance(what, str):
+        return _parse_path_cached(path, what)        # a batch parses the same few paths for every point
+    return _parse_path(path, what)
+
+
+@functools.lru_cache(maxsize=4096)
+def _parse_path_cached(path: str, what: str) -> tuple[Token, ...]:
+    return _parse_path(path, what)
+
+
+def _parse_path(path, what: str) -> tuple[Token, ...]:
     text = ALIASES.get(path, path)
     if not isinstance(text, str) or not text or len(text) > 300:
         raise ConfigError(f"{what}: the path {V.show(path)} must be a key path like control.omega or initial.dq[0]")

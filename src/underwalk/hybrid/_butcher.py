@@ -16,6 +16,7 @@ nonzero terms (for finite k), and the stage formulas keep their association.
 
 from __future__ import annotations
 
+import functools
 import json
 from importlib import resources
 
@@ -174,6 +175,10 @@ def _dop853_source() -> str:
     return "\n".join(out)
 
 
+@functools.lru_cache(maxsize=1)
 def trial_steps_source() -> str:
-    """Python source of ``_try_dp5`` and ``_try_dop853`` (numba functions of the integrator template)."""
+    """Python source of ``_try_dp5`` and ``_try_dop853`` (numba functions of the integrator template).
+
+    Written once per process (every simulator's construction asks for it: 0.3 ms to write).
+    """
     return _dp5_source() + "\n\n\n" + _dop853_source() + "\n"

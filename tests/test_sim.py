@@ -238,3 +238,22 @@ def test_the_dop853_coefficients_are_scipys():
     for name in ("A", "B", "C", "E3", "E5", "A_EXTRA", "C_EXTRA", "D"):
         ref = np.asarray(getattr(DOP853, name), dtype=np.float64)
         assert np.array_equal(np.array(tab[name], dtype=np.float64), ref), name
+
+
+def test_runs_that_differ_only_in_the_start_share_one_simulator():
+    # Scenario.step_setup keeps the simulators it built by their settings: a loop over dq1 builds one
+    sc = load_scenario("thesis-lagrange4")
+    s1 = sc.step_setup(dq1=1.2)[0]
+    assert sc.step_setup(dq1=1.4)[0] is s1
+    assert sc.step_setup(dq1=1.2, gain=1000.0)[0] is not s1
+    assert sc.step_setup(dq1=1.2, stop_overrides={"foot_strike": False})[0] is not s1
+    assert sc.step_setup(dq1=1.2, t_max=0.2)[0] is not s1
+    assert sc.step_setup(dq1=1.2, method="DOP853")[0] is not s1
+    # sharing changes nothing: the same numbers as a fresh scenario's, after other runs on the shared one
+    sc.run(dq1=0.9)
+    a, b = sc.run(dq1=1.4), load_scenario("thesis-lagrange4").run(dq1=1.4)
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.tau, b.tau) and a.summary() == b.summary()
+    # bounded: a long sweep of gains keeps at most 32
+    for g in np.linspace(100.0, 200.0, 40):
+        sc.step_setup(dq1=1.2, gain=float(g))
+    assert len(sc._sims) <= 32

@@ -372,6 +372,8 @@ class Scenario:
     source: str = "<memory>"
     _robot: object = field(default=None, repr=False)
     _constraints: object = field(default=None, repr=False)
+    #: simulators built by step_setup, by their settings (a loop over the start builds one)
+    _sims: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def name(self) -> str:
@@ -530,9 +532,15 @@ class Scenario:
                 label = f"{self.name} dq1={dq0[0]:g} omega={ctl['omega']:g} zeta={ctl.get('zeta', 1.0):g}"
             else:
                 label = f"{self.name} dq1={dq0[0]:g} gain={gains.k1[0]:g}"
+        phase = d.get("constraints", {}).get("phase")
+        finite = finite_time_of(ctl)
+        # a Simulator is immutable and holds no run's state: calls that differ only in the start share one
+        key = repr((gains, stop, phase, finite, sorted(run.items())))
+        sim = self._sims.get(key)
+        if sim is not None:
+            return sim, q0, dq0, target, label
         try:
-            sim = Simulator(model, cset, gains, stop, phase=d.get("constraints", {}).get("phase"),
-                            finite_time=finite_time_of(ctl), **run)
+            sim = Simulator(model, cset, gains, stop, phase=phase, finite_time=finite, **run)
         except TypeError as exc:
             raise ConfigError(f"{self.source}: [run]: {exc}") from None
         except ConfigError:
@@ -541,7 +549,9 @@ class Scenario:
             raise ConfigError(f"{self.source}: {exc}") from None
         if target is not None and len(target) != model.n:
             raise ConfigError(f"{self.source}: target.end has {len(target)} entries; {model.name} has {model.n}")
-
+        if len(self._sims) >= 32:
+            self._sims.pop(next(iter(self._sims)))
+        self._sims[key] = sim
         return sim, q0, dq0, target, label
 
     def initial_state(self, cset, max_velocity: float, dq1: float | None = None):

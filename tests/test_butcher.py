@@ -124,3 +124,17 @@ def test_the_written_out_step_is_scipys_step(method):
         # a few ulp of |hs k| on each component
         assert np.allclose(xn, y_new, rtol=0, atol=1e-14 * max(1.0, np.abs(x).max()))
         assert np.allclose(K[cls.n_stages], f_new, rtol=1e-12, atol=1e-12)
+
+
+def test_a_template_fill_needs_exactly_one_marker_line(tmp_path):
+    # templated_module puts generated source in place of one marker line; none, or two, is an error that
+    # names the marker (the integrator would otherwise be built without its trial steps, or with two)
+    import underwalk as uw
+    from underwalk.model.codegen import CodegenError, templated_module
+
+    model = uw.robots.compass_gait()
+    for text in ("x = 1\n", "# @@FILL@@\n# @@FILL@@\n"):
+        tpl = tmp_path / f"t{len(text)}.py"
+        tpl.write_text(text)
+        with pytest.raises(CodegenError, match="@@FILL@@"):
+            templated_module(model, tpl, "underwalk_t", "N", fill={"# @@FILL@@": "y = 2"})

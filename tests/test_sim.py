@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -257,3 +259,16 @@ def test_runs_that_differ_only_in_the_start_share_one_simulator():
     for g in np.linspace(100.0, 200.0, 40):
         sc.step_setup(dq1=1.2, gain=float(g))
     assert len(sc._sims) <= 32
+
+
+def test_a_changed_copy_of_a_scenario_builds_its_own_simulator():
+    # dataclasses.replace with other data (another robot) must not reuse the original's cached simulator
+    import dataclasses
+
+    sc = load_scenario("thesis-lagrange4")
+    s1 = sc.step_setup(dq1=1.2)[0]
+    data = copy.deepcopy(sc.data)
+    data["scenario"]["robot"] = "four-link-ideal"
+    other = dataclasses.replace(sc, data=data, _robot=None, _constraints=None)
+    s2 = other.step_setup(dq1=1.2)[0]
+    assert s2 is not s1 and s2.model is not s1.model and s2.model.name != s1.model.name

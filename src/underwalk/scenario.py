@@ -373,7 +373,7 @@ class Scenario:
     _robot: object = field(default=None, repr=False)
     _constraints: object = field(default=None, repr=False)
     #: simulators built by step_setup, by their settings (a loop over the start builds one)
-    _sims: dict = field(default_factory=dict, repr=False, compare=False)
+    _sims: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @property
     def name(self) -> str:
@@ -535,7 +535,8 @@ class Scenario:
         phase = d.get("constraints", {}).get("phase")
         finite = finite_time_of(ctl)
         # a Simulator is immutable and holds no run's state: calls that differ only in the start share one
-        key = repr((gains, stop, phase, finite, sorted(run.items())))
+        # (the model and constraint set by identity: the cached simulator holds them, so their ids stay theirs)
+        key = (id(model), id(cset), repr((gains, stop, phase, finite, sorted(run.items()))))
         sim = self._sims.get(key)
         if sim is not None:
             return sim, q0, dq0, target, label

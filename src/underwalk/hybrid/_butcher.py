@@ -6,12 +6,12 @@ quarter of a second; tests/test_sim.py checks the copy against scipy's).
 
 :func:`trial_steps_source` writes the compiled trial steps ``_try_dp5`` and ``_try_dop853`` of
 ``_integrator_template.py`` with every stage's sum spelled out: a literal coefficient per nonzero term,
-added in the order of the table. Read from an array in a loop over the stages, the same sums cost the
-DOP853 step 2.2-2.35 us against 1.69 us written out (a thesis state, the closed loop itself 1.38 us of
-it; docs/benchmarks.md): the loop's coefficients are loads, its trip counts vary by stage, and its zero
-terms are multiplied. The numbers are the same bit for bit: a sum that starts at ``0.0`` and adds
-``c * k`` for each coefficient, zeros included, gives the same float as the written-out sum of the
-nonzero terms (for finite k), and the stage formulas keep their association.
+added in the order of the table. Read from an array in a loop over the stages, the same sums made the
+DOP853 trial step 1.09x slower (3.02 against 2.75 us at thesis states, the closed loop itself about 2.3 us
+of it, in one of the VM's slow states; docs/benchmarks.md): the loop's coefficients are loads, its trip
+counts vary by stage, and its zero terms are multiplied. The numbers are the same bit for bit: a sum
+that starts at ``0.0`` and adds ``c * k`` for each coefficient, zeros included, gives the same float as
+the written-out sum of the nonzero terms (for finite k), and the stage formulas keep their association.
 """
 
 from __future__ import annotations

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import sqlite3
@@ -431,6 +432,37 @@ def test_each_run_records_the_code_that_computed_it_and_a_schema_1_database_is_m
         assert sorted(db.keys()) == ["k000", "k001"]
         db.put([_row(2, dq1=0.7, gain=100)])
         assert db.code_counts() == {None: 2, code_id(): 1}
+
+
+def test_the_csv_export_is_pandas_to_csv_byte_for_byte(tmp_path):
+    # the export writes CSV without importing pandas; every kind of column pandas can infer from a study's
+    # inputs (ints, floats, numbers with blanks, bools, bools with blanks, text, text with commas, quotes and
+    # newlines, lists, mixed, all blank) and floats at the ends of the range must come out as to_csv has them
+    rng = np.random.default_rng(3)
+    specials = [0.1, 1 / 3, -0.0, 1e-5, 1e16, 5e-324, 1.7976931348623157e308, 2.5e-7, 123456.789]
+    rows = []
+    for i in range(24):
+        inputs = {"n": i, "x": specials[i % len(specials)] * (1 + i), "gap": (None, math.nan)[i % 2] if i % 3 == 0 else i * 0.5,
+                  "intgap": None if i % 4 == 0 else i, "flag": bool(i % 2), "maybe": None if i % 5 == 0 else bool(i % 2),
+                  "label": ("plain", 'say "hi"', "a, b", "two\nlines", "")[i % 5], "vec": [i, 0.5],
+                  "mixed": (1, "one", 2.5, None, math.nan)[i % 5], "blank": None, "big": 2**70 + i,
+                  "rnd": float(rng.normal()) * 10.0 ** int(rng.integers(-12, 12))}
+        row = dict(_row(i, **inputs), effort=None if i % 7 == 0 else float(rng.uniform()))
+        if i % 6 == 0:
+            row["message"] = 'a message, with "quotes"\nand a second line'
+        rows.append(row)
+    with StudyDB(tmp_path / "s.sqlite") as db:
+        db.put(rows)
+        mine = db.export(tmp_path / "mine.csv").read_bytes()
+        db.dataframe().to_csv(tmp_path / "pandas.csv", index=False)
+        assert mine == (tmp_path / "pandas.csv").read_bytes()
+        # a filtered export, and an empty one (the header alone)
+        sub = db.export(tmp_path / "sub.csv", "status=scuff").read_bytes()
+        db.dataframe("status=scuff").to_csv(tmp_path / "sub_pd.csv", index=False)
+        assert sub == (tmp_path / "sub_pd.csv").read_bytes()
+        none = db.export(tmp_path / "none.csv", "status=singular").read_bytes()
+        db.dataframe("status=singular").to_csv(tmp_path / "none_pd.csv", index=False)
+        assert none == (tmp_path / "none_pd.csv").read_bytes()
 
 
 def test_export_round_trip(small, tmp_path, monkeypatch):

@@ -164,6 +164,31 @@ def _is_number(value) -> bool:
     return isinstance(value, Real) and not isinstance(value, bool)
 
 
+def _is_missing(v) -> bool:
+    return v is None or (isinstance(v, float) and math.isnan(v))
+
+
+def _csv_column(values: list, force_float: bool = False) -> list:
+    """One column's CSV fields, as pandas writes the column it infers from these values (see
+    :meth:`StudyDB._write_csv`)."""
+    def as_float(v):
+        if _is_missing(v):
+            return ""
+        try:
+            return repr(float(v))
+        except (TypeError, ValueError, OverflowError):
+            return ""                                    # pd.to_numeric(errors="coerce"): not a number
+
+    if force_float:
+        return [as_float(v) for v in values]
+    if values and all(isinstance(v, int) and not isinstance(v, bool) for v in values):
+        return [str(v) for v in values]
+    if all(_is_missing(v) or (isinstance(v, (int, float)) and not isinstance(v, bool)) for v in values) \
+            and not all(v is None for v in values):
+        return [as_float(v) for v in values]
+    return ["" if _is_missing(v) else v for v in values]
+
+
 def _column_value(value):
     """An input value as stored in its column: numbers (and bools) as float, text as is, anything else JSON."""
     if isinstance(value, bool):
@@ -783,6 +808,14 @@ class StudyDB:
         """
         import pandas as pd
 
+        columns, records = self._records(where, limit, source)
+        frame = pd.DataFrame.from_records(records, columns=columns)
+        for m in METRICS:
+            frame[m] = pd.to_numeric(frame[m], errors="coerce").astype(float)
+        return frame
+
+    def _records(self, where, limit, source) -> tuple[list[str], list[dict]]:
+        """The columns and one dict per run of :meth:`dataframe` (and of the CSV export)."""
         names = self.inputs()
         records = []
         for r in self.rows(where, limit=limit, source=source):
@@ -790,11 +823,27 @@ class StudyDB:
             rec.update({n: r["inputs"].get(n) for n in names})
             rec.update({c: r[c] for c in ("status", "success", "message", *METRICS, "trajectory", "written")})
             records.append(rec)
-        columns = ["key", "scenario", *names, "status", "success", "message", *METRICS, "trajectory", "written"]
-        frame = pd.DataFrame.from_records(records, columns=columns)
-        for m in METRICS:
-            frame[m] = pd.to_numeric(frame[m], errors="coerce").astype(float)
-        return frame
+        return ["key", "scenario", *names, "status", "success", "message", *METRICS, "trajectory", "written"], records
+
+    def _write_csv(self, path, where, limit, source) -> None:
+        """:meth:`dataframe` as ``DataFrame.to_csv(path, index=False)`` writes it, without importing pandas.
+
+        pandas costs a quarter to a third of a second to import, which was a sixth of a fresh
+        ``underwalk sweep``. Each column is written as pandas types it (tests/test_studydb.py compares
+        the two files byte for byte): the metrics and ``written`` as floats; an input column of ints, or of
+        numbers and blanks, as int or float; anything else (bools included) as text. Floats print as
+        ``repr`` (what numpy's ``astype(str)`` gives), missing values as empty fields, through the
+        csv module with pandas' settings.
+        """
+        import csv
+
+        columns, records = self._records(where, limit, source)
+        cells = [_csv_column([rec[c] for rec in records], force_float=c in METRICS or c == "written")
+                 for c in columns]
+        with open(path, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh, lineterminator="\n", quoting=csv.QUOTE_MINIMAL, quotechar='"', doublequote=True)
+            w.writerow(columns)
+            w.writerows(zip(*cells) if records else [])
 
     # -- meta ----------------------------------------------------------------------------------------
 
@@ -870,7 +919,6 @@ class StudyDB:
             except ImportError:
                 raise ConfigError(f"{label}: Parquet needs pyarrow, which is not installed (pip install pyarrow,"
                                   " or underwalk[parquet]); .csv needs nothing") from None
-        frame = self.dataframe(where, limit=limit, source=where_source)
         try:
             fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
         except OSError as exc:
@@ -878,9 +926,10 @@ class StudyDB:
         os.close(fd)
         try:
             if suffix == ".csv":
-                frame.to_csv(tmp, index=False)
+                self._write_csv(tmp, where, limit, where_source)
             else:
-                _parquet_safe(frame).to_parquet(tmp, index=False, engine="pyarrow")
+                _parquet_safe(self.dataframe(where, limit=limit, source=where_source)).to_parquet(
+                    tmp, index=False, engine="pyarrow")
             os.chmod(tmp, 0o644)
             os.replace(tmp, p)
         except BaseException as exc:

@@ -10,6 +10,7 @@ from scipy.integrate import solve_ivp
 
 import underwalk as uw
 from underwalk import robots
+from underwalk.errors import ShapeError
 
 
 def random_chain(rng, n):
@@ -189,3 +190,21 @@ def test_kinetic_energy_is_quadratic_form_of_mass_matrix():
         masses = model.p[4:8]
         P = model.params.gravity * masses @ model.com_positions(q)[:, 1]
         assert model.potential_energy(q) == pytest.approx(P, rel=1e-12, abs=1e-14)
+
+
+@pytest.mark.parametrize("name", ["four_link_ctu", "compass_gait", "three_link_walker", "rabbit", "acrobot"])
+def test_the_foot_path_is_foot_position_at_every_state(name):
+    # Model.foot_path (one compiled loop, kernels.foot_path_into) must give foot_position's numbers at every
+    # column, bit for bit: StepResult's metrics come from it, and the batch's from the integrator's foot_state
+    model = getattr(robots, name)()
+    rng = np.random.default_rng(5)
+    Q = rng.uniform(-np.pi, np.pi, size=(model.n, 300))
+    got = model.foot_path(Q)
+    want = np.array([model.foot_position(Q[:, j]) for j in range(Q.shape[1])]).T
+    assert got.shape == (2, 300) and np.array_equal(got, want)
+    assert model.foot_path(Q[:, :0]).shape == (2, 0)
+    Q[1, 7] = np.nan
+    with pytest.raises(ShapeError, match=r"Q\[1, 7\] = nan"):
+        model.foot_path(Q)
+    with pytest.raises(ShapeError, match="one state per column"):
+        model.foot_path(Q.T)

@@ -260,10 +260,9 @@ def check(model, cset: ConstraintSet, q1_start: float, q1_end: float, strike_dis
     grid = np.linspace(a, b, int(samples))
     Q = cset.posture(grid)
     _, dPhi, _ = cset.evaluate(grid)
-    F = np.empty((2, grid.size))
+    F = model.foot_path(Q)
     dec = np.empty(grid.size)
     for j in range(grid.size):
-        F[:, j] = model.foot_position(Q[:, j])
         D = model.mass_matrix(Q[:, j])
         dec[j] = D[p, p] + D[p, idx] @ dPhi[:, j]
     x, y = F

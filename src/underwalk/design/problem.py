@@ -519,7 +519,8 @@ class GaitProblem:
             else np.linalg.lstsq(self.Bact, gen[act], rcond=None)[0]
         force = ground_reaction_along(m, q, dq, ddq, tg.slope)
         cg, sg = math.cos(tg.slope), math.sin(tg.slope)
-        foot = np.array([kern.foot_position(qT[j], par) for j in range(s.size)]).T
+        foot = np.empty((2, s.size))
+        kern.foot_path_into(qT, par, foot)
         ahead = foot[0] * cg - foot[1] * sg
         height = foot[1] * cg + foot[0] * sg
         dtds = np.abs(Dth) / np.sqrt(2.0 * zz)     # dt/ds
@@ -563,7 +564,8 @@ class GaitProblem:
                 qc = np.empty((n, sc.size))
                 qc[act] = Pc
                 qc[u] = (th_p + sc * Dth - ca @ Pc) / c[u]
-                fc = np.array([kern.foot_position(np.ascontiguousarray(qc[:, j]), par) for j in range(sc.size)]).T
+                fc = np.empty((2, sc.size))
+                kern.foot_path_into(np.ascontiguousarray(qc.T), par, fc)
                 hc = fc[1] * cg + fc[0] * sg
             else:                  # a given (finer) grid: its own interior nodes
                 sc, hc = s[inner], height[inner]

@@ -47,6 +47,7 @@ Generated kernels (all arrays float64, ``p`` the packed parameter vector):
 ``joint_positions(q, p)``                      p_0..p_n, (n+1, 2)
 ``com_positions(q, p)``                        centres of mass, (n, 2)
 ``foot_position(q, p)``                        free end, (2,)
+``foot_path_into(Q, p, out)``                  free end at the N states of Q (N, n) into out (2, N)
 ``foot_velocity(q, dq, p)``                    free end velocity, (2,)
 ``foot_jacobian(q, p)``                        d foot / dq, (2, n)
 =============================================  =====================================
@@ -71,7 +72,7 @@ from ..errors import UnderwalkError
 __all__ = ["cache_dir", "structure_key", "load_kernels", "generate_source", "cache_entries", "clear_cache",
            "templated_module", "max_links", "check_links", "CodegenError", "cache_report"]
 
-CODEGEN_VERSION = "7"
+CODEGEN_VERSION = "8"
 _HERE = Path(__file__).resolve().parent
 
 
@@ -549,6 +550,11 @@ def generate_source(order: tuple[int, ...], actuated: tuple[bool, ...], parents:
                      G.params() + G.angles() + G.rates()
                      + ["V = np.empty(2)", "V[0] = " + " + ".join(f"l_{j}*w_{j}*C_{j}" for j in path),
                         "V[1] = -(" + " + ".join(f"l_{j}*w_{j}*S_{j}" for j in path) + ")"], "V")
+    # the free end at many states (rows of Q, (N, n)) into out (2, N): foot_position's arithmetic in one loop
+    src += _function("foot_path_into", ["Q", "p", "out"],
+                     G.params() + ["for k in range(Q.shape[0]):", "    q = Q[k]"] + ["    " + ln for ln in G.angles()]
+                     + ["    out[0, k] = " + " + ".join(f"l_{j}*S_{j}" for j in path),
+                        "    out[1, k] = " + " + ".join(f"l_{j}*C_{j}" for j in path)])
     # allocation-free scalar variants for guards and event functions in compiled loops
     src += _function("foot_state", ["q", "dq", "p"],
                      G.params() + G.angles() + G.rates()

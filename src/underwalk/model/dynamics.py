@@ -265,6 +265,24 @@ class Model:
         """Free end (swing foot) position, (2,) [m]."""
         return self.kernels.foot_position(_vec(q, self.n, "q"), self._p)
 
+    def foot_path(self, Q) -> np.ndarray:
+        """Free end positions at N states, (2, N) [m]: ``Q`` (n, N) angles, one state per column.
+
+        One compiled loop, the same numbers as :meth:`foot_position` at each column.
+        """
+        try:
+            Q = np.asarray(Q, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ShapeError(f"Q = {Q!r}: must be an array of angles, ({self.n}, N)") from None
+        if Q.ndim != 2 or Q.shape[0] != self.n:
+            raise ShapeError(f"Q must have shape ({self.n}, N), one state per column, got shape {Q.shape}")
+        if not np.all(np.isfinite(Q)):
+            i, j = np.argwhere(~np.isfinite(Q))[0]
+            raise ShapeError(f"Q[{i}, {j}] = {float(Q[i, j])!r}: must be finite")
+        out = np.empty((2, Q.shape[1]))
+        self.kernels.foot_path_into(np.ascontiguousarray(Q.T), self._p, out)
+        return out
+
     def foot_velocity(self, q, dq) -> np.ndarray:
         """Free end velocity, (2,) [m/s]."""
         return self.kernels.foot_velocity(_vec(q, self.n, "q"), _vec(dq, self.n, "dq"), self._p)

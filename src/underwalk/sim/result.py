@@ -111,10 +111,11 @@ class StepResult:
 
     def foot_path(self) -> np.ndarray:
         """Swing-foot positions along the step, (2, N) [m]."""
-        k = self.model.kernels
-        p = self.model.p
-        return np.array([k.foot_position(np.ascontiguousarray(self.q[:, j]), p)
-                         for j in range(self.t.size)]).T
+        # the model's compiled loop over the stored states (the raw kernel: a state is what the integrator
+        # stored, checked already), the same numbers as foot_position at each of them
+        out = np.empty((2, self.t.size))
+        self.model.kernels.foot_path_into(np.ascontiguousarray(self.q.T), self.model.p, out)
+        return out
 
     def metrics(self) -> dict:
         """Step length and duration, end misalignment, clearance, torques, effort, velocities.

@@ -330,9 +330,7 @@ def walk_payload(result, cset=None) -> dict:
 
     model = result.model
     n = model.n
-    foot = np.empty((2, result.t.size))
-    for j in range(result.t.size):
-        foot[:, j] = model.foot_position(result.q[:, j]) + result.stance_foot[:, j]
+    foot = model.foot_path(result.q) + result.stance_foot
     height = foot[1] + foot[0] * math.tan(result.slope)
     error, error_names = None, []
     if cset is not None and cset.n == n:

@@ -66,8 +66,44 @@ def _sum(coefs, rows) -> str:
     return " + ".join(terms)
 
 
+def _stage_loop(tab, dp5_first_stage: bool, solution_note: str = "") -> list[str]:
+    """The stage loop both trial steps share: stage s (0 .. S, S = len(B)) forms its state, the closed
+    loop is evaluated there into K[s]; stage S is the solution xn (first same as last).
+
+    ``dp5_first_stage``: DP5's stage 1 keeps the association its code always had, x + (hs a21) k0.
+    """
+    A, B, C = tab["A"], tab["B"], tab["C"]
+    S = len(B)
+    out = ["    m = x.shape[0]",
+           "    rmin = math.inf",
+           "    rsum = 0.0",
+           "    single = hs == 0.0",
+           f"    for s in range(0 if single else 1, {S + 1}):",
+           "        if s == 0:",
+           "            for i in range(m):",
+           "                xs[i] = x[i]",
+           "            ts = t"]
+    for s in range(1, S):
+        term = (f"hs * {float(A[1, 0])!r} * K[0, i]" if s == 1 and dp5_first_stage
+                else f"hs * ({_sum(A[s, :s], range(s))})")
+        out += [f"        elif s == {s}:",
+                "            for i in range(m):",
+                f"                xs[i] = x[i] + {term}",
+                f"            ts = t + {float(C[s])!r} * hs"]
+    out += ["        else:" + solution_note,
+            "            for i in range(m):",
+            f"                xn[i] = x[i] + hs * ({_sum(B, range(S))})",
+            "            ts = t + hs",
+            f"        r = rhs(ts, xn if s == {S} else xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[s])",
+            "        if single:",
+            "            return r, math.isfinite(r), 0.0",
+            "        rmin = min(rmin, abs(r))",
+            "        rsum += r"]
+    return out
+
+
 def _dp5_source() -> str:
-    A, B, C, E = DP5["A"], DP5["B"], DP5["C"], DP5["E"]
+    E = DP5["E"]
     out = [_DECORATOR,
            "def _try_dp5(t, x, hs, K, xs, xn, rtol, atol, pp, same, act, cd, ws, D, h, L, f, acc, tau):",
            '    """One Dormand-Prince 5(4) trial step: xn, K[1..6]; returns (min |health|, health finite, error norm).',
@@ -80,35 +116,9 @@ def _dp5_source() -> str:
            "    keeps one signature (a flag argument, a constant at each call site, made numba compile the",
            "    function once per value). The stage loop holds the build's only inlined copy of the closed loop:",
            "    every other evaluation of a DP5 build comes here (each copy cost the cold build 4-5 s).",
-           '    """',
-           "    m = x.shape[0]",
-           "    rmin = math.inf",
-           "    rsum = 0.0",
-           "    single = hs == 0.0",
-           "    for s in range(0 if single else 1, 7):",
-           "        if s == 0:",
-           "            for i in range(m):",
-           "                xs[i] = x[i]",
-           "            ts = t"]
-    out += ["        elif s == 1:",
-            "            for i in range(m):",
-            f"                xs[i] = x[i] + hs * {float(A[1, 0])!r} * K[0, i]",
-            f"            ts = t + {float(C[1])!r} * hs"]
-    for s in range(2, 6):
-        out += [f"        elif s == {s}:",
-                "            for i in range(m):",
-                f"                xs[i] = x[i] + hs * ({_sum(A[s, :s], range(s))})",
-                f"            ts = t + {float(C[s])!r} * hs"]
-    out += ["        else:",
-            "            for i in range(m):",
-            f"                xn[i] = x[i] + hs * ({_sum(B, range(6))})",
-            "            ts = t + hs",
-            "        r = rhs(ts, xn if s == 6 else xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[s])",
-            "        if single:",
-            "            return r, math.isfinite(r), 0.0",
-            "        rmin = min(rmin, abs(r))",
-            "        rsum += r",
-            "    enorm = 0.0",
+           '    """']
+    out += _stage_loop(DP5, dp5_first_stage=True)
+    out += ["    enorm = 0.0",
             "    finite = True",
             "    for i in range(m):",
             f"        err = hs * ({_sum(E, range(7))})",
@@ -122,7 +132,7 @@ def _dp5_source() -> str:
 
 
 def _dop853_source() -> str:
-    A, B, C, E5, E3 = DOP853["A"], DOP853["B"], DOP853["C"], DOP853["E5"], DOP853["E3"]
+    E5, E3 = DOP853["E5"], DOP853["E3"]
     out = [_DECORATOR,
            "def _try_dop853(t, x, hs, K, xs, xn, rtol, atol, pp, same, act, cd, ws, D, h, L, f, acc, tau):",
            '    """One DOP853 trial step: xn, K[1..12]; returns (min |health|, health finite, error norm).',
@@ -130,31 +140,10 @@ def _dop853_source() -> str:
            "    Written out from underwalk.hybrid._butcher.DOP853 (its trial_steps_source). The error norm is",
            "    scipy's: the 5th- and 3rd-order estimates combined as |h| e5^2 / sqrt((e5^2 + 0.01 e3^2) m).",
            "    ``hs == 0``: one evaluation, as :func:`_try_dp5`'s.",
-           '    """',
-           "    m = x.shape[0]",
-           "    rmin = math.inf",
-           "    rsum = 0.0",
-           "    single = hs == 0.0",
-           "    for s in range(0 if single else 1, 13):",
-           "        if s == 0:",
-           "            for i in range(m):",
-           "                xs[i] = x[i]",
-           "            ts = t"]
-    for s in range(1, 12):
-        out += [f"        elif s == {s}:",
-                "            for i in range(m):",
-                f"                xs[i] = x[i] + hs * ({_sum(A[s, :s], range(s))})",
-                f"            ts = t + {float(C[s])!r} * hs"]
-    out += ["        else:   # the solution, and its derivative (first same as last)",
-            "            for i in range(m):",
-            f"                xn[i] = x[i] + hs * ({_sum(B, range(12))})",
-            "            ts = t + hs",
-            "        r = rhs(ts, xn if s == 12 else xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, K[s])",
-            "        if single:",
-            "            return r, math.isfinite(r), 0.0",
-            "        rmin = min(rmin, abs(r))",
-            "        rsum += r",
-            "    e5 = 0.0",
+           '    """']
+    out += _stage_loop(DOP853, dp5_first_stage=False,
+                       solution_note="   # the solution, and its derivative (first same as last)")
+    out += ["    e5 = 0.0",
             "    e3 = 0.0",
             "    finite = True",
             "    for i in range(m):",

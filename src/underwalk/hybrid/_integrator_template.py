@@ -86,6 +86,25 @@ _D8 = _butcher.DOP853["D"]              # (4, 16)
 M_DP5 = 5
 M_DOP853 = 8
 
+
+def _per_method(method, **options):
+    """``njit(cache=True, **options)`` for a closure made once per integrator, under a name of its own.
+
+    numba names a compiled function's symbols by its qualified name, its argument types and a counter
+    of the compiling process. The DP5 and DOP853 closures of one maker share the first two, so two
+    processes that each compiled one of them (the thesis run, then a DOP853 study) could write the same
+    symbol names into the cache, and a third process that loaded both got one's symbols bound to the
+    other's code ("NRT_adapt_ndarray_to_python: 'descr' is NULL"; tests/test_cache_closures.py). A
+    qualified name per integrator (``simulate_dp5``, ``simulate_dop853``) keeps the symbols apart and
+    gives each closure its own index in the cache.
+    """
+    suffix = "dp5" if method == M_DP5 else "dop853"
+
+    def wrap(fn):
+        fn.__qualname__ = f"{fn.__name__}_{suffix}"
+        return njit(cache=True, **options)(fn)
+    return wrap
+
 # the optional items of the plug-in interface (see _vc_template.py): a controller that finds its own
 # model's closed-loop accelerations sets CONTROL_ACC and defines control_acc; the others get these
 CONTROL_ACC = globals().get("CONTROL_ACC", False)
@@ -279,7 +298,7 @@ def _locate(method, gi, x0, hstep, K, F, pp, c, ground, gk, gp, g0, xs):
 
 def _make_eval(method):
     """:func:`_eval` for one integrator: the closed loop evaluated by that integrator's trial step."""
-    @njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
+    @_per_method(method, error_model="numpy", _nrt=_REFCOUNTS)
     def _eval(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, W, ws1, out):
         """x' = f(t, x) of the closed loop into ``out``; returns the controller's health number.
 
@@ -330,10 +349,10 @@ def _make_simulate(method):
 
     numba drops the branches of the other integrator before it types the function, so a build
     compiles only its own trial step (the DP5 and DOP853 steps each hold their copies of the
-    closed loop inlined, about a fifth of a cold build each). numba caches both closures in one
-    index, told apart by the constant.
+    closed loop inlined, about a fifth of a cold build each). Each closure has a name and a cache
+    index of its own (:func:`_per_method`).
     """
-    @njit(cache=True, error_model="numpy")
+    @_per_method(method, error_model="numpy")
     def simulate(x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd, c, ground, gk, gp, lim,
                  max_points, max_events):
         """Integrate one continuous phase from (t0, x0) until a stopping guard, t_max or a failure.
@@ -610,7 +629,7 @@ simulate_dop853 = _make_simulate(M_DOP853)
 
 def _make_along(method):
     """:func:`along` for one integrator (its evaluations are that integrator's trial step's, :func:`_eval`)."""
-    @njit(cache=True, error_model="numpy")
+    @_per_method(method, error_model="numpy")
     def along(T, X, npts, pp, same, act, cd):
         """At stored states: torques (m, npts), outputs and their rates (k, npts), decoupling
         term (npts,) and the plant's accelerations ddq (N, npts)."""
@@ -694,7 +713,7 @@ BS_SIZE = 11
 
 def _make_batch_one(method):
     """:func:`_batch_one` for one integrator (see :func:`_make_simulate`)."""
-    @njit(cache=True, error_model="numpy")
+    @_per_method(method, error_model="numpy")
     def _batch_one(r, X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_points, max_events, ev_scuff,
                    OI, OF, XE, PT, PV, FE, SC):
         """Run r of the batch: the phase, then the metrics of StepResult.metrics at its stored points."""
@@ -829,7 +848,7 @@ def cd_push(out, cd):
 
 def _make_simulate_batch(method):
     """:func:`simulate_batch` for one integrator (see :func:`_make_simulate`)."""
-    @njit(cache=True, error_model="numpy", parallel=True)
+    @_per_method(method, error_model="numpy", parallel=True)
     def simulate_batch(X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_points, max_events, ev_scuff,
                        OI, OF, XE, PT, PV, FE, SC, T):
         """R runs of this module's phase in parallel (one numba thread per core), each as :func:`simulate`

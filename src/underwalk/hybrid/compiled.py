@@ -44,7 +44,7 @@ def phase_module(model, controller):
 
 
 def _machine_code_cached(mod) -> bool:
-    """Whether numba's on-disk cache beside the module holds the integrator's machine code (either
-    integrator's: one index holds both closures of ``_make_simulate``)."""
+    """Whether numba's on-disk cache beside the module holds an integrator's machine code (DP5's or
+    DOP853's ``simulate``; each has an index of its own)."""
     cache = Path(mod.__file__).parent / "__pycache__"
-    return any(cache.glob(f"{mod.__name__}._make_simulate.locals.simulate-*.nbi"))
+    return any(cache.glob(f"{mod.__name__}.simulate_d*-*.nbi"))

@@ -1,0 +1,61 @@
+"""The compiled phase's two integrators, compiled in different processes and loaded into one.
+
+numba names a compiled function's symbols by its qualified name, its argument types and a counter of
+the process that compiled it. The phase module makes each of its integrator-specific functions twice
+(DP5 and DOP853, closures of one maker with the same arguments), so two processes that each compiled
+one of them could write the same symbol names into the cache. A later process that loaded both then
+bound one's symbols to the other's code; the thesis run followed by a DOP853 study in a new process
+failed with ``SystemError ... NRT_adapt_ndarray_to_python: 'descr' is NULL``, before every closure
+got a qualified name of its own (``_integrator_template._per_method``).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numba
+
+CHILD = """
+import sys
+from underwalk.scenario import load_scenario
+from underwalk.walking import walk_scenario
+out = []
+for method in sys.argv[1:]:
+    w = walk_scenario(load_scenario("compass-gait").with_changes(run={"method": method}), steps=2)
+    out.append(repr((method, w.status, [(s.duration, s.post_impact_dq.tolist()) for s in w.steps])))
+print("|".join(out))
+"""
+
+
+def _run(env, *methods) -> list[str]:
+    res = subprocess.run([sys.executable, "-c", CHILD, *methods], env=env, capture_output=True, text=True,
+                         timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    return res.stdout.strip().split("|")
+
+
+def test_integrators_compiled_in_two_processes_load_into_a_third(tmp_path):
+    env = dict(os.environ, UNDERWALK_CACHE_DIR=str(tmp_path), MPLBACKEND="Agg")
+    (dp5,) = _run(env, "DP5")                          # compiles DP5's phase
+    dp5_again, dop853 = _run(env, "DP5", "DOP853")     # loads DP5's from the cache, compiles DOP853's
+    both = _run(env, "DP5", "DOP853")                  # loads both from the cache
+    assert dp5_again == dp5
+    assert "'DOP853', 'completed'" in dop853 and dop853 != dp5   # the other integrator: other round-off
+    # the same numbers, to the last bit, as the processes that compiled them
+    assert both == [dp5, dop853]
+
+
+def test_phase_module_functions_have_distinct_names():
+    """Every compiled function of a phase module has a qualified name of its own (the symbols' root)."""
+    from underwalk.control import Passive
+    from underwalk.hybrid.compiled import phase_module
+    from underwalk.robots import compass_gait
+
+    model = compass_gait()
+    mod = phase_module(model, Passive(model))
+    names = [v.py_func.__qualname__ for v in vars(mod).values() if isinstance(v, numba.core.dispatcher.Dispatcher)]
+    assert "simulate_dp5" in names and "simulate_dop853" in names
+    dup = sorted({n for n in names if names.count(n) > 1})
+    assert not dup, f"compiled functions sharing a qualified name: {dup}"

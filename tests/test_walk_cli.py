@@ -60,6 +60,15 @@ def test_bifurcation_files(tmp_path, capsys):
     assert (tmp_path / "bifurcation.png").exists()
 
 
+def test_bifurcation_summary_names_failures(tmp_path, capsys):
+    # from the scenario's start the compass gait falls on a slope of 0.01 rad and walks period one on 0.05
+    # (docs/walking.md: period one up to 0.0766 rad); the summary says which, not a bare 0
+    assert main(["bifurcation", "compass-gait", "--param", "slope", "--range", "0.01,0.05",
+                 "--transient", "20", "--record", "4", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "periods 0.01:fall, 0.05:1" in out
+
+
 def test_gait_basin(tmp_path, capsys):
     assert main(["gait", "compass-gait", "--basin", "3", "--basin-span", "0.05", "--basin-steps", "3", "--json",
                  "--out", str(tmp_path)]) == 0

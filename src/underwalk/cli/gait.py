@@ -79,8 +79,12 @@ def _bifurcation(args) -> int:
     atomic_write(out / "bifurcation.json", json.dumps(to_jsonable(d), indent=1))
     fig = b.plot()
     fig.savefig(out / "bifurcation.png", dpi=110)
+    # per value: the attractor's period, "none" (no period up to detect_period's bound: aperiodic or not yet
+    # settled) or, where the walk failed, its status (e.g. "fall")
+    marks = [str(p) if st == "ok" and p else ("none" if st == "ok" else st)
+             for p, st in zip(d["period"], d["status"])]
     print(f"{sc.name}: {args.param} over {len(values)} values; periods "
-          + ", ".join(f"{v:g}:{p}" for v, p in zip(values, d.get('period', []))))
+          + ", ".join(f"{v:g}:{m}" for v, m in zip(values, marks)))
     print(f"  wrote {out / 'bifurcation.json'}, {out / 'bifurcation.png'}")
     return 0
 

@@ -11,7 +11,10 @@ import numpy as np
 import pytest
 
 pytest.importorskip("starlette", reason="the tuner's server stack (pip install 'underwalk[tune]')")
-pytest.importorskip("httpx", reason="starlette's TestClient needs httpx")
+try:
+    import httpx2  # noqa: F401  (starlette's TestClient prefers it; with httpx alone it warns: deprecated there)
+except ImportError:
+    pytest.importorskip("httpx", reason="starlette's TestClient needs httpx2 (or httpx)")
 
 from starlette.testclient import TestClient  # noqa: E402
 from starlette.websockets import WebSocketDisconnect  # noqa: E402

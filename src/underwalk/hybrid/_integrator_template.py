@@ -6,7 +6,9 @@
 # a header importing one generated model module (N, mass_bias_into, forward_dynamics_into,
 # plant_solve_into, foot_state, joint_point) and eval_packed, writes the result to the
 # code cache and imports it: the whole phase (controller, plant, Dormand-Prince 5(4) with
-# dense output, guards, event location) runs compiled, with numba's on-disk cache.
+# dense output, guards, event location) runs compiled, with numba's on-disk cache. The guards,
+# the event location and the plant's own solve depend on the model alone and come from the
+# model's guards module (_guards_template.py, one per model structure, shared by its controllers).
 #
 # Argument conventions (float64 unless said):
 #   x (2N,)      state [q, dq] in robot coordinates
@@ -31,34 +33,10 @@ from numba.typed import List
 from underwalk.hybrid import _butcher
 from underwalk.hybrid._metrics import clearance_of, effort_of
 
-# --- guard table columns
-GK_KIND = 0        # K_*
-GK_DIR = 1         # -1: fires when the value falls through zero; +1: when it rises through zero
-GK_ACTION = 2      # A_*
-GK_JOINT = 3       # joint index for K_JOINT_HEIGHT
-GK_EVENT = 4       # event code recorded
-GK_STATUS = 5      # status code when the guard stops the phase
-GK_WINDOW = 6      # W_*
-GK_AT_START = 7    # 1: a start below zero (and the guard active) fires at t = 0; 2: ... behind the window
-GK_SIZE = 8
-#: a start counts as past a guard only beyond this margin: a swing foot that starts on the ground (after an
-#: impact, or as written in a file) sits there to round-off (1e-16 m), not 1 nm below it
-START_TOL = 1e-9
-GP_OFFSET = 0      # value subtracted (strike tolerance, final phase, minimal hip height)
-GP_WINDOW = 1      # strike window distance along the ground [m]
-
-K_FOOT_HEIGHT = 0  # swing-foot height above the ground line through the stance foot
-K_PHASE = 1        # c . q
-K_JOINT_HEIGHT = 2 # height of joint GK_JOINT above the ground line
-K_DPHASE = 3       # c . dq
-
-A_OFF = 0
-A_STOP = 1
-A_RECORD = 2
-
-W_ALWAYS = 0
-W_AHEAD_DOWN = 1   # swing foot at least GP_WINDOW ahead along the ground, moving toward it
-W_BEHIND = 2       # swing foot less than GP_WINDOW ahead
+# the guard table's columns (GK_*, GP_*), guard kinds (K_*), actions (A_*), windows (W_*), the
+# integrators' codes (M_DP5, M_DOP853), the guards, the event location and the plant's own solve:
+# the model's guards module (underwalk/hybrid/_guards_template.py), imported here
+# @@GUARDS@@ (underwalk.hybrid.compiled: from underwalk_grd_<hash> import (...))
 
 # --- statuses
 ST_RUNNING = 0
@@ -74,17 +52,12 @@ ST_NON_FINITE = 9
 ST_STEP_COLLAPSE = 10
 ST_VELOCITY = 11
 
-# The Butcher tableaus of Dormand-Prince 5(4) and 8(5,3) (underwalk.hybrid._butcher), frozen into the
-# compiled code as constants: the dense output reads these tables; the trial steps are written out from
-# them (the marker below, filled by underwalk.hybrid.compiled).
-_P = _butcher.DP5["P"]                  # (7, 4) Shampine's quartic dense output
+# The Butcher tableaus of DOP853's dense output (underwalk.hybrid._butcher), frozen into the compiled code
+# as constants (DP5's is in the guards module, with _interp); the trial steps are written out from both
+# tableaus (the marker below, filled by underwalk.hybrid.compiled).
 _AX8 = _butcher.DOP853["A_EXTRA"]       # (3, 16) the stages of DOP853's dense output
 _CX8 = _butcher.DOP853["C_EXTRA"]       # (3,)
 _D8 = _butcher.DOP853["D"]              # (4, 16)
-
-#: integrators: DP5 = Dormand-Prince 5(4) (scipy RK45), DOP853 = Dormand-Prince 8(5,3) (scipy DOP853)
-M_DP5 = 5
-M_DOP853 = 8
 
 
 def _per_method(method, **options):
@@ -94,7 +67,7 @@ def _per_method(method, **options):
     of the compiling process. The DP5 and DOP853 closures of one maker share the first two, so two
     processes that each compiled one of them (the thesis run, then a DOP853 study) could write the same
     symbol names into the cache, and a third process that loaded both got one's symbols bound to the
-    other's code ("NRT_adapt_ndarray_to_python: 'descr' is NULL"; tests/test_cache_closures.py). A
+    other's code ("NRT_adapt_ndarray_to_python: 'descr' is NULL"; tests/test_phase_cache.py). A
     qualified name per integrator (``simulate_dp5``, ``simulate_dop853``) keeps the symbols apart and
     gives each closure its own index in the cache.
     """
@@ -105,6 +78,7 @@ def _per_method(method, **options):
         return njit(cache=True, **options)(fn)
     return wrap
 
+
 # the optional items of the plug-in interface (see _vc_template.py): a controller that finds its own
 # model's closed-loop accelerations sets CONTROL_ACC and defines control_acc; the others get these
 CONTROL_ACC = globals().get("CONTROL_ACC", False)
@@ -114,19 +88,13 @@ if "control_acc" not in globals():
         return False
 
 # REFCOUNT_FREE (a controller's promise: its functions are inlined, allocate nothing and call no object
-# mode) compiles the trial steps, the guards and the event location without numba's reference counting
-# (_nrt=False). The arrays they get are their caller's, alive for the whole call, so counting their
-# references is pure cost: every inlined layer (rhs, control, the model's kernels) counted each array
-# argument on every evaluation, about half of the closed loop's time (docs/benchmarks.md). The functions
-# that allocate (simulate, along, the batch) keep it.
+# mode) compiles the trial steps and the dense output's extra stages without numba's reference counting
+# (_nrt=False; the guards and the event location, in the model's guards module, never count them). The
+# arrays they get are their caller's, alive for the whole call, so counting their references is pure
+# cost: every inlined layer (rhs, control, the model's kernels) counted each array argument on every
+# evaluation, about half of the closed loop's time (docs/benchmarks.md). The functions that allocate
+# (simulate, along, the batch) keep it.
 _REFCOUNTS = not globals().get("REFCOUNT_FREE", False)
-
-
-@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
-def _plant_other(x, tau, pp, acc):
-    """acc = D^-1 (B tau - h) of the plant with its own parameters (not inlined: one copy of the model)."""
-    n = N
-    forward_dynamics_into(x[:n], x[n:], tau, pp, acc)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -149,148 +117,6 @@ def rhs(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, out):
         out[i] = x[n + i]
         out[n + i] = acc[i]
     return r
-
-
-@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
-def _foot(x, pp):
-    """The swing foot's position and velocity at state x: the generated foot_state, compiled once and called.
-
-    (It is inlined into nothing here: a guard evaluates it once per accepted step, against six
-    or more evaluations of the closed loop, and each inlined copy cost the cold build about half
-    a second.)
-    """
-    n = N
-    return foot_state(x[:n], x[n:], pp)
-
-
-@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
-def _joint(x, pp, j):
-    """The position of joint point j at state x (the generated joint_point, compiled once and called)."""
-    return joint_point(x[:N], pp, j)
-
-
-@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
-def guard_value(gi, x, pp, c, ground, gk, gp):
-    """Value of guard gi at state x."""
-    n = N
-    kind = gk[gi, GK_KIND]
-    if kind == K_FOOT_HEIGHT:
-        fx, fy, vx, vy = _foot(x, pp)
-        return fx * ground[1] + fy * ground[0] - gp[gi, GP_OFFSET]
-    if kind == K_PHASE:
-        s = 0.0
-        for i in range(n):
-            s += c[i] * x[i]
-        return s - gp[gi, GP_OFFSET]
-    if kind == K_JOINT_HEIGHT:
-        jx, jy = _joint(x, pp, gk[gi, GK_JOINT])
-        return jx * ground[1] + jy * ground[0] - gp[gi, GP_OFFSET]
-    s = 0.0
-    for i in range(n):
-        s += c[i] * x[n + i]
-    return s - gp[gi, GP_OFFSET]
-
-
-@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
-def guard_values(x, pp, c, ground, gk, gp, out, fxy):
-    """Values of all guards at state x (as :func:`guard_value`; the swing foot's position computed once).
-
-    A guard that is off gets 0 (its value is never read). ``fxy`` (2,) gets the swing foot's position
-    where a guard needed it, else nan (the batch's metrics take it from there).
-    """
-    have_foot = False
-    fx = np.nan
-    fy = np.nan
-    for gi in range(gk.shape[0]):
-        if gk[gi, GK_ACTION] == A_OFF:
-            out[gi] = 0.0
-        elif gk[gi, GK_KIND] == K_FOOT_HEIGHT:
-            if not have_foot:
-                fx, fy, vx, vy = _foot(x, pp)
-                have_foot = True
-            out[gi] = fx * ground[1] + fy * ground[0] - gp[gi, GP_OFFSET]
-        else:
-            out[gi] = guard_value(gi, x, pp, c, ground, gk, gp)
-    fxy[0] = fx
-    fxy[1] = fy
-
-
-@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
-def guard_active(gi, x, pp, ground, gk, gp, with_velocity):
-    """The activity condition of guard gi at state x."""
-    w = gk[gi, GK_WINDOW]
-    if w == W_ALWAYS:
-        return True
-    fx, fy, vx, vy = _foot(x, pp)
-    along = fx * ground[0] - fy * ground[1]
-    ahead = along >= gp[gi, GP_WINDOW]
-    if w == W_BEHIND:
-        return not ahead
-    if not ahead:
-        return False
-    if not with_velocity:
-        return True
-    return vx * ground[1] + vy * ground[0] < 0.0
-
-
-@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
-def _interp(method, x0, hstep, K, F, s, out):
-    """The dense output at fraction s of the step from x0: Shampine's quartic (DP5), degree 7 (DOP853)."""
-    m = x0.shape[0]
-    if method == M_DP5:
-        s2 = s * s
-        s3 = s2 * s
-        s4 = s3 * s
-        for i in range(m):
-            acc = 0.0
-            for r in range(7):
-                acc += K[r, i] * (_P[r, 0] * s + _P[r, 1] * s2 + _P[r, 2] * s3 + _P[r, 3] * s4)
-            out[i] = x0[i] + hstep * acc
-        return
-    for i in range(m):
-        y = 0.0
-        for j in range(7):
-            y += F[6 - j, i]
-            if j % 2 == 0:
-                y *= s
-            else:
-                y *= 1.0 - s
-        out[i] = y + x0[i]
-
-
-@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
-def _locate(method, gi, x0, hstep, K, F, pp, c, ground, gk, gp, g0, xs):
-    """Root in s of guard gi on the dense output over the step (Illinois, ~1e-15 in s)."""
-    a, b = 0.0, 1.0
-    fa = g0
-    _interp(method, x0, hstep, K, F, 1.0, xs)
-    fb = guard_value(gi, xs, pp, c, ground, gk, gp)
-    side = 0
-    cc = 1.0
-    for _ in range(200):
-        if fb == fa:
-            cc = 0.5 * (a + b)
-        else:
-            cc = (a * fb - b * fa) / (fb - fa)
-        if not (a < cc < b):
-            cc = 0.5 * (a + b)
-        _interp(method, x0, hstep, K, F, cc, xs)
-        fc = guard_value(gi, xs, pp, c, ground, gk, gp)
-        if fc == 0.0 or (b - a) < 1e-15:
-            break
-        if (fc > 0) == (fb > 0):
-            b, fb = cc, fc
-            if side == -1:
-                fa *= 0.5
-            side = -1
-        else:
-            a, fa = cc, fc
-            if side == 1:
-                fb *= 0.5
-            side = 1
-        if abs(fc) < 1e-14:
-            break
-    return cc
 
 
 # @@TRIAL_STEPS@@ (underwalk.hybrid._butcher.trial_steps_source: _try_dp5, _try_dop853)

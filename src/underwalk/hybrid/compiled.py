@@ -6,6 +6,11 @@ The module's source is the controller's template followed by
 and of the constraint evaluator (:func:`underwalk.model.codegen.templated_module`),
 written to the code cache under a name hashing all of them; numba caches the
 machine code beside it. One module per (model structure, controller template).
+
+What depends on the model alone (the guards, the event location on the dense output,
+the plant's own solve: ``_guards_template.py``) is a module of its own, one per model
+structure, which every phase module of that model imports: a second controller on a
+model loads it from numba's cache instead of compiling it again.
 """
 
 from __future__ import annotations
@@ -17,11 +22,13 @@ from ..control.base import TEMPLATE_IMPORTS
 from ..model.codegen import templated_module
 from . import _butcher
 
-__all__ = ["phase_module", "INTEGRATOR_TEMPLATE"]
+__all__ = ["phase_module", "guards_module", "INTEGRATOR_TEMPLATE", "GUARDS_TEMPLATE"]
 
 _HERE = Path(__file__).resolve().parent
 INTEGRATOR_TEMPLATE = _HERE / "_integrator_template.py"
+GUARDS_TEMPLATE = _HERE / "_guards_template.py"
 _IMPORTS = TEMPLATE_IMPORTS
+_GUARD_IMPORTS = "N, foot_state, joint_point, forward_dynamics_into"
 _SEEN: set = set()
 
 
@@ -31,16 +38,25 @@ def phase_module(model, controller):
     # one providing the plug-in interface), e.g. its own compiled kernels and then the plug-in
     templates = controller.all_templates()
     key = (model.kernel_path.stem, tuple(str(t) for t in templates))
+    guards = guards_module(model)
     mod = templated_module(model, templates + (INTEGRATOR_TEMPLATE,), "underwalk_hyb", _IMPORTS,
                            extra_sources=(_HERE.parent / "constraints" / "_compiled.py", _HERE / "_metrics.py",
                                           _HERE / "_butcher.py", _HERE.parent / "data" / "dop853.json"),
-                           fill={"# @@TRIAL_STEPS@@": _butcher.trial_steps_source()})
+                           fill={"# @@TRIAL_STEPS@@": _butcher.trial_steps_source(),
+                                 "# @@GUARDS@@": f"from {guards.__name__} import ({', '.join(guards.__all__)})"})
     if key not in _SEEN and sys.stderr.isatty() and not _machine_code_cached(mod):
         # said on a terminal only: scripts and tests read stderr for messages of their own
         print(f"underwalk: compiling the simulator for {model.name} / {controller.name} (once, 15-30 s;"
               " later runs load it from the cache)", file=sys.stderr, flush=True)
     _SEEN.add(key)
     return mod
+
+
+def guards_module(model):
+    """The compiled guards module of ``model``'s structure (``_guards_template.py``; its name hashes the
+    model's kernels and the template's text, so the phase modules that import it change with it)."""
+    return templated_module(model, GUARDS_TEMPLATE, "underwalk_grd", _GUARD_IMPORTS,
+                            extra_sources=(_HERE / "_butcher.py", _HERE.parent / "data" / "dop853.json"))
 
 
 def _machine_code_cached(mod) -> bool:

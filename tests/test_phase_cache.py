@@ -1,4 +1,5 @@
-"""The compiled phase's two integrators, compiled in different processes and loaded into one.
+"""How the compiled phase sits in the code cache: its two integrators, compiled in different processes and
+loaded into one, and the guards module that the controllers of one model share.
 
 numba names a compiled function's symbols by its qualified name, its argument types and a counter of
 the process that compiled it. The phase module makes each of its integrator-specific functions twice
@@ -59,3 +60,21 @@ def test_phase_module_functions_have_distinct_names():
     assert "simulate_dp5" in names and "simulate_dop853" in names
     dup = sorted({n for n in names if names.count(n) > 1})
     assert not dup, f"compiled functions sharing a qualified name: {dup}"
+
+
+def test_controllers_of_one_model_share_its_guards_module():
+    """The guards, the event location and the plant's own solve depend on the model alone: one module per model
+    structure, imported by the phase module of each controller (built here, compiled lazily, not run)."""
+    from underwalk.control import Passive
+    from underwalk.control.actuators import HeldTorque
+    from underwalk.hybrid.compiled import guards_module, phase_module
+    from underwalk.robots import compass_gait
+
+    model = compass_gait()
+    a = phase_module(model, Passive(model))
+    b = phase_module(model, HeldTorque(model))
+    g = guards_module(model)
+    assert a is not b
+    for name in g.__all__:
+        assert getattr(a, name) is getattr(g, name) and getattr(b, name) is getattr(g, name), name
+    assert a.guard_values.py_func.__module__ == g.__name__

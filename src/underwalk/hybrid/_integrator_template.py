@@ -123,8 +123,13 @@ def rhs(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, out):
 
 
 def _make_eval(method):
-    """:func:`_eval` for one integrator: the closed loop evaluated by that integrator's trial step."""
-    @_per_method(method, error_model="numpy", _nrt=_REFCOUNTS)
+    """:func:`_eval` for one integrator: the closed loop evaluated by that integrator's trial step.
+
+    Inlined into its callers (a few lines around one call of the trial step): numba links every callee's
+    code into each caller's library and emits it again there, so an ``_eval`` of its own was one more
+    machine-code copy of the whole trial step and its closed loop, about 3 s of a cold build.
+    """
+    @_per_method(method, error_model="numpy", _nrt=_REFCOUNTS, inline="always")
     def _eval(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, W, ws1, out):
         """x' = f(t, x) of the closed loop into ``out``; returns the controller's health number.
 

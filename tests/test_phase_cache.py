@@ -78,3 +78,26 @@ def test_controllers_of_one_model_share_its_guards_module():
     for name in g.__all__:
         assert getattr(a, name) is getattr(g, name) and getattr(b, name) is getattr(g, name), name
     assert a.guard_values.py_func.__module__ == g.__name__
+
+
+def test_single_runs_and_the_batch_share_one_specialization():
+    """numba types a read-only array apart from a writable one: the arrays a single run passes (plant parameters,
+    controller data) have the types of the writable copies the batch passes each run, so the batch calls the
+    simulate that single runs compiled instead of compiling a second one. Writable controller data stays shared
+    (the sampled loop writes its held torque into it)."""
+    from numba import typeof
+
+    from underwalk.control.actuators import HeldTorque
+    from underwalk.hybrid import PhaseSimulator
+    from underwalk.robots import compass_gait
+    from underwalk.scenario import load_scenario
+    from underwalk.studies.batch import prepare_points
+
+    ph = prepare_points(load_scenario("thesis-lagrange4"), [{"dq1": 1.0}])[0].sim.phase
+    assert not ph.plant.p.flags.writeable          # the model's own array: immutable
+    assert typeof(ph.pp) == typeof(ph.pp.copy())
+    assert typeof(ph.cd) == typeof(tuple(a.copy() for a in ph.cd))
+    model = compass_gait()
+    held = HeldTorque(model)
+    hp = PhaseSimulator(model, held, [])
+    assert hp.cd[0] is held.hold

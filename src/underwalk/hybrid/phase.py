@@ -102,6 +102,12 @@ class PhaseRun:
     stats: dict
 
 
+def _writable(cd: tuple) -> tuple:
+    """``cd`` with each read-only array replaced by a writable copy (a read-only array never changes, so the
+    copy misses nothing); writable arrays and other items are kept as they are."""
+    return tuple(np.array(a) if isinstance(a, np.ndarray) and not a.flags.writeable else a for a in cd)
+
+
 class PhaseSimulator:
     """A prepared continuous phase.
 
@@ -138,7 +144,15 @@ class PhaseSimulator:
             self.gk[0, 2] = 0     # one inactive row: the compiled code wants a non-empty table
         self.lim = np.array([settings.max_velocity, settings.singular_tol, settings.min_step])
         self.act = np.array(plant.actuated_indices, dtype=np.int64)
-        self.cd = controller.data(plant)
+        # the plant's parameters and the controller's data as the compiled code gets them: the read-only
+        # arrays among them (a model's parameters are read-only) as writable private copies, which the
+        # compiled code only reads. numba types a read-only array apart from a writable one, and the batch
+        # gives each run writable copies, so this way the batch calls the very specialization of simulate
+        # (and of the trial step) that single runs compiled and cached instead of compiling a second one
+        # (docs/benchmarks.md). Writable arrays stay shared: the sampled loop writes its held torque into
+        # one between calls.
+        self.pp = np.array(plant.p, dtype=np.float64)
+        self.cd = _writable(controller.data(plant))
         self.same = bool(controller.reuses_plant(plant))
         self.mod = phase_module(plant, controller)
 
@@ -148,7 +162,7 @@ class PhaseSimulator:
         # one compiled function per integrator: a build compiles only the one it runs
         simulate = self.mod.simulate_dp5 if s.integrator == "DP5" else self.mod.simulate_dop853
         return self._compiled(simulate, x0, float(t0), float(t_max), s.rtol, s.atol, 0.0, s.max_step,
-                              self.plant.p, self.same, self.act, self.cd, self.c, self.ground, self.gk, self.gp,
+                              self.pp, self.same, self.act, self.cd, self.c, self.ground, self.gk, self.gp,
                               self.lim, s.max_points, 64)
 
     def _compiled(self, fn, *args):
@@ -173,7 +187,7 @@ class PhaseSimulator:
         T = T[:npts].copy()
         Xs = np.ascontiguousarray(X[:npts])
         along = self.mod.along_dp5 if self.settings.integrator == "DP5" else self.mod.along_dop853
-        U, E, dE, den, A = self._compiled(along, T, Xs, npts, self.plant.p, self.same, self.act, self.cd)
+        U, E, dE, den, A = self._compiled(along, T, Xs, npts, self.pp, self.same, self.act, self.cd)
         code = int(code)
         events = [(EVENT_NAMES[int(EC[i])], float(ET[i]), EX[i].copy()) for i in range(nev)]
         stats = {"nfev": int(st[0]), "accepted": int(st[1]), "rejected": int(st[2])}

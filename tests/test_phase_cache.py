@@ -97,6 +97,7 @@ def test_single_runs_and_the_batch_share_one_specialization():
     assert not ph.plant.p.flags.writeable          # the model's own array: immutable
     assert typeof(ph.pp) == typeof(ph.pp.copy())
     assert typeof(ph.cd) == typeof(tuple(a.copy() for a in ph.cd))
+    assert typeof(ph.c) == typeof(ph.c.copy()) and ph.c is not ph.controller.phase
     model = compass_gait()
     held = HeldTorque(model)
     hp = PhaseSimulator(model, held, [])

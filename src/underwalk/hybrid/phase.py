@@ -137,7 +137,7 @@ class PhaseSimulator:
         if c is None:
             c = np.zeros(plant.n)
             c[0] = 1.0
-        self.c = np.ascontiguousarray(c, dtype=np.float64)
+        self.c = np.array(c, dtype=np.float64)   # a private, writable copy (see self.pp below)
         self.ground = np.array([math.cos(self.slope), math.sin(self.slope)])
         self.gk, self.gp = guard_table(self.guards)
         if not self.guards:

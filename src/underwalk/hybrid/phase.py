@@ -266,8 +266,9 @@ def run_phase_batch(phases, x0, t_max, *, t0: float = 0.0, strike_distance=0.05,
     """Run ``phases[r]`` from ``x0[r]`` to a stopping guard or ``t_max[r]``, all in one compiled call.
 
     The phases (each a :class:`PhaseSimulator`, any parameters, gains, constraints and guard
-    offsets) must share :func:`batch_signature`; the runs go to numba's threads (one per core,
-    ``NUMBA_NUM_THREADS``), each exactly as :meth:`PhaseSimulator.run` would integrate it.
+    offsets) must share :func:`batch_signature`; the runs go to as many threads as numba's thread count
+    (one per core, ``NUMBA_NUM_THREADS`` or ``numba.set_num_threads``), each run exactly as
+    :meth:`PhaseSimulator.run` would integrate it.
 
     Parameters
     ----------
@@ -342,18 +343,23 @@ def run_phase_batch(phases, x0, t_max, *, t0: float = 0.0, strike_distance=0.05,
     FE = np.full((R, k), np.nan)
     SC = np.full((R, scuff_width), np.nan)
     simulate_batch = M.simulate_batch_dp5 if first.settings.integrator == "DP5" else M.simulate_batch_dop853
-    import warnings
-
     from numba import get_num_threads
-    from numba.core.errors import NumbaTypeSafetyWarning
 
-    # runs differ in cost by 5x and more (a gain of 1000 against 100): simulate_batch deals them to the
-    # threads in turn. (The first call compiles; prange's index is unsigned and its cast to a run index is
-    # safe: R < 2^63.)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", NumbaTypeSafetyWarning)
-        simulate_batch(x0, S, PP, SAME, first.act, CDS, C, G, first.gk, GP, TGT, first.settings.max_points, 64, _SCUFF,
-                       OI, OF, XE, PT, PV, FE, SC, get_num_threads())
+    # as many Python threads as numba's thread count (NUMBA_NUM_THREADS, numba.set_num_threads), each its share of
+    # the runs in the compiled simulate_batch, which releases the GIL; the runs differ in cost by 5x and more
+    # (a gain of 1000 against 100), so simulate_batch deals them to the threads in turn. The first call
+    # compiles (numba's compiler lock makes the other threads wait for it).
+    T = max(1, min(int(get_num_threads()), R))
+    args = (x0, S, PP, SAME, first.act, CDS, C, G, first.gk, GP, TGT, first.settings.max_points, 64, _SCUFF,
+            OI, OF, XE, PT, PV, FE, SC)
+    if T == 1:
+        simulate_batch(0, 1, *args)
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=T, thread_name_prefix="underwalk-batch") as pool:
+            for done in [pool.submit(simulate_batch, w, T, *args) for w in range(T)]:
+                done.result()      # a failure in a thread is raised here
     codes = OI[:, M.BI_STATUS]
     return BatchRun(
         code=codes, status=[STATUS_CODES[int(c)] for c in codes], npts=OI[:, M.BI_NPTS], n_events=OI[:, M.BI_NEV],

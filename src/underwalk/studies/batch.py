@@ -14,11 +14,13 @@ Each point is a ``{path: value}`` table of scenario values (the paths of
 initial state share one prepared simulator; the rest get one each, built once
 per distinct set of values.
 
-Why threads (numba ``prange``) and not processes: the runs are independent
-calls of one compiled function that holds no Python state, so one process with
-one numba thread per core runs them with no pickling, no per-process compile
-or cache load and no copies of the inputs; the Python around them (applying
-points, messages) is small. A cluster (Dask, :mod:`underwalk.studies.distributed`)
+Why threads and not processes: the runs are independent calls of one compiled
+function that holds no Python state and releases the GIL (``nogil``), so one
+process with one thread per core (numba's thread count) runs them with no
+pickling, no per-process compile or cache load and no copies of the inputs; the
+Python around them (applying points, messages) is small. Python threads, not
+numba's ``prange``: the parallel loop's lowering compiled the whole phase into
+its gufunc a second time (about 8 s of the first batch's compile). A cluster (Dask, :mod:`underwalk.studies.distributed`)
 adds processes on other machines, each running this batch on its share.
 
 A batch run is exactly a single run: the same compiled phase, the same stored

@@ -20,11 +20,11 @@ first checks that its worker runs the same underwalk source
 (:func:`run_checked`): a worker with another version fails instead of storing
 its numbers under the caller's keys.
 
-Why processes, one thread each: the simulator's compiled functions are numba
-``njit`` without ``nogil``, and the Python around them (building the scenario,
-the summary) holds the GIL too, so two threads of one worker would take turns
-on one core. A worker process per core runs them side by side. Where a chunk
-itself uses numba's threads (``prange``), a local worker gets
+Why processes, one thread each: the simulator's single-run functions are numba
+``njit`` without ``nogil`` (only the batch's releases the GIL), and the Python
+around them (building the scenario, the summary) holds the GIL too, so two
+threads of one worker would take turns on one core. A worker process per core runs them side by side. Where a chunk
+itself uses threads (the batch's, one per numba thread), a local worker gets
 ``NUMBA_NUM_THREADS`` = cores / workers so that the processes do not
 oversubscribe the cores.
 

@@ -46,7 +46,7 @@ def phase_module(model, controller):
                                  "# @@GUARDS@@": f"from {guards.__name__} import ({', '.join(guards.__all__)})"})
     if key not in _SEEN and sys.stderr.isatty() and not _machine_code_cached(mod):
         # said on a terminal only: scripts and tests read stderr for messages of their own
-        print(f"underwalk: compiling the simulator for {model.name} / {controller.name} (once, 15-30 s;"
+        print(f"underwalk: compiling the simulator for {model.name} / {controller.name} (once, 10-30 s;"
               " later runs load it from the cache)", file=sys.stderr, flush=True)
     _SEEN.add(key)
     return mod

@@ -102,3 +102,35 @@ def test_single_runs_and_the_batch_share_one_specialization():
     held = HeldTorque(model)
     hp = PhaseSimulator(model, held, [])
     assert hp.cd[0] is held.hold
+
+
+class _Terminal:
+    def __init__(self, tty: bool):
+        self.tty, self.text = tty, ""
+
+    def isatty(self) -> bool:
+        return self.tty
+
+    def write(self, s: str) -> int:
+        self.text += s
+        return len(s)
+
+    def flush(self) -> None:
+        pass
+
+
+def test_first_batch_compile_is_announced_once_on_a_terminal(tmp_path):
+    import types
+
+    from underwalk.hybrid import compiled
+
+    mod = types.SimpleNamespace(__name__="underwalk_hyb_test0000", __file__=str(tmp_path / "underwalk_hyb_test0000.py"))
+    quiet = _Terminal(False)
+    assert not compiled.announce_batch_compile(mod, "DP5", quiet) and quiet.text == ""   # not a terminal
+    tty = _Terminal(True)
+    assert compiled.announce_batch_compile(mod, "DP5", tty)
+    assert "compiling the batch simulator (DP5" in tty.text
+    assert not compiled.announce_batch_compile(mod, "DP5", tty)                          # once per process
+    (tmp_path / "__pycache__").mkdir()
+    (tmp_path / "__pycache__" / "underwalk_hyb_test0000.simulate_batch_dop853-12.py311.nbi").write_bytes(b"")
+    assert not compiled.announce_batch_compile(mod, "DOP853", _Terminal(True))          # cached already

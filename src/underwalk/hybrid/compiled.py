@@ -22,7 +22,7 @@ from ..control.base import TEMPLATE_IMPORTS
 from ..model.codegen import templated_module
 from . import _butcher
 
-__all__ = ["phase_module", "guards_module", "INTEGRATOR_TEMPLATE", "GUARDS_TEMPLATE"]
+__all__ = ["phase_module", "guards_module", "announce_batch_compile", "INTEGRATOR_TEMPLATE", "GUARDS_TEMPLATE"]
 
 _HERE = Path(__file__).resolve().parent
 INTEGRATOR_TEMPLATE = _HERE / "_integrator_template.py"
@@ -30,6 +30,7 @@ GUARDS_TEMPLATE = _HERE / "_guards_template.py"
 _IMPORTS = TEMPLATE_IMPORTS
 _GUARD_IMPORTS = "N, foot_state, joint_point, forward_dynamics_into"
 _SEEN: set = set()
+_SEEN_BATCH: set = set()
 
 
 def phase_module(model, controller):
@@ -57,6 +58,24 @@ def guards_module(model):
     model's kernels and the template's text, so the phase modules that import it change with it)."""
     return templated_module(model, GUARDS_TEMPLATE, "underwalk_grd", _GUARD_IMPORTS,
                             extra_sources=(_HERE / "_butcher.py", _HERE.parent / "data" / "dop853.json"))
+
+
+def announce_batch_compile(mod, integrator: str, stream=None) -> bool:
+    """Say once per process, on a terminal, that the batch simulator of phase module ``mod`` for
+    ``integrator`` ("DP5" or "DOP853") is about to be compiled (its numba cache holds no index for it yet);
+    returns whether it said so. A first batch compiles 5-15 s beyond the single-run simulator, and a sweep's
+    progress bar would stand still meanwhile."""
+    stream = sys.stderr if stream is None else stream
+    key = (mod.__name__, integrator)
+    if key in _SEEN_BATCH or not stream.isatty():
+        return False
+    _SEEN_BATCH.add(key)
+    cache = Path(mod.__file__).parent / "__pycache__"
+    if any(cache.glob(f"{mod.__name__}.simulate_batch_{integrator.lower()}-*.nbi")):
+        return False
+    print(f"underwalk: compiling the batch simulator ({integrator}; once, 5-15 s; later runs load it from the"
+          " cache)", file=stream, flush=True)
+    return True
 
 
 def _machine_code_cached(mod) -> bool:

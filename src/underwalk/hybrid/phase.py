@@ -345,6 +345,9 @@ def run_phase_batch(phases, x0, t_max, *, t0: float = 0.0, strike_distance=0.05,
     simulate_batch = M.simulate_batch_dp5 if first.settings.integrator == "DP5" else M.simulate_batch_dop853
     from numba import get_num_threads
 
+    from .compiled import announce_batch_compile
+
+    announce_batch_compile(M, first.settings.integrator)
     # as many Python threads as numba's thread count (NUMBA_NUM_THREADS, numba.set_num_threads), each its share of
     # the runs in the compiled simulate_batch, which releases the GIL; the runs differ in cost by 5x and more
     # (a gain of 1000 against 100), so simulate_batch deals them to the threads in turn. The first call

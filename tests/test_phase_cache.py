@@ -17,6 +17,7 @@ import subprocess
 import sys
 
 import numba
+import pytest
 
 CHILD = """
 import sys
@@ -134,3 +135,31 @@ def test_first_batch_compile_is_announced_once_on_a_terminal(tmp_path):
     (tmp_path / "__pycache__").mkdir()
     (tmp_path / "__pycache__" / "underwalk_hyb_test0000.simulate_batch_dop853-12.py311.nbi").write_bytes(b"")
     assert not compiled.announce_batch_compile(mod, "DOP853", _Terminal(True))          # cached already
+
+
+def test_batch_and_single_runs_leave_one_simulate_in_the_cache():
+    """After a single thesis run and a batch of the same phase, numba's cache index of the phase's simulate holds
+    the single run's signature and no literal-typed one (a literal ``False`` from the batch compiled a second
+    simulate, 5-15 s, when ``with_outputs`` was written as a constant there)."""
+    from numba import typeof
+
+    from underwalk.scenario import load_scenario
+    from underwalk.studies.batch import prepare_points, run_prepared
+
+    sc = load_scenario("thesis-lagrange4")
+    pr = prepare_points(sc, [{"dq1": 1.0}, {"dq1": 1.5}])
+    ph = pr[0].sim.phase
+    ph.run(pr[0].x0[:4], pr[0].x0[4:], 0.25)
+    run_prepared(pr)
+    try:
+        from numba.core.caching import FunctionCache
+
+        index = FunctionCache(ph.mod.simulate_dp5.py_func)._cache_file._load_index()
+    except (ImportError, AttributeError) as exc:     # numba's cache internals moved: nothing to read here
+        pytest.skip(f"numba's cache index is not readable here ({exc})")
+    keys = [k[0] for k in index]
+    s = ph.settings
+    expected = tuple(typeof(v) for v in (pr[0].x0, 0.0, 0.25, s.rtol, s.atol, 0.0, s.max_step, ph.pp, ph.same,
+                                         ph.act, ph.cd, ph.c, ph.ground, ph.gk, ph.gp, ph.lim, s.max_points, 64, True))
+    assert expected in keys
+    assert not [k for k in keys if "Literal" in repr(k)]

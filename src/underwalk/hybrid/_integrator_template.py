@@ -185,13 +185,17 @@ def _make_simulate(method):
     """
     @_per_method(method, error_model="numpy")
     def simulate(x0, t0, t_max, rtol, atol, h_init, h_max, pp, same, act, cd, c, ground, gk, gp, lim,
-                 max_points, max_events):
+                 max_points, max_events, with_outputs):
         """Integrate one continuous phase from (t0, x0) until a stopping guard, t_max or a failure.
 
-        Returns (n_points, T, X, status, n_events, EC, ET, EX, EG, stats, U): EC event codes, EG the
-        guard that produced each event, stats = nfev, accepted, rejected, U (n_points, m) the torques at
-        the stored points (those of the last stage of each step, which evaluates the step's end: the same
-        numbers as a new evaluation there).
+        Returns (n_points, T, X, status, n_events, EC, ET, EX, EG, stats, U, FXY, AU, AE, AdE, Aden, AA):
+        EC event codes, EG the guard that produced each event, stats = nfev, accepted, rejected,
+        U (n_points, m) the torques at the stored points (those of the last stage of each step, which
+        evaluates the step's end: the same numbers as a new evaluation there), FXY the swing foot where
+        the guards computed it. With ``with_outputs``, AU .. AA are :func:`_outputs_at`'s results at the stored
+        points, computed here after the integration (the same calls on the same states: one compiled
+        entry point instead of two, and one machine-code copy of the trial step fewer in the build);
+        else they are empty.
         """
         n = N
         m = 2 * n
@@ -245,38 +249,43 @@ def _make_simulate(method):
         stats[0] += 1
         for a in range(nu):
             U[0, a] = tau[a]
+        # a failure at the start ends the phase there (the integration loop below does not run)
         if not math.isfinite(r):
-            return npts, T, X, ST_NON_FINITE, nev, EC, ET, EX, EG, stats, U, FXY
-        if abs(r) < sing_tol:
-            return npts, T, X, ST_SINGULAR, nev, EC, ET, EX, EG, stats, U, FXY
-        for i in range(m):
-            if not (math.isfinite(x[i]) and math.isfinite(K[0, i])):
-                # e.g. dq = 1e308: the squared velocities overflow at once
-                return npts, T, X, ST_NON_FINITE, nev, EC, ET, EX, EG, stats, U, FXY
-        guard_values(x, pp, c, ground, gk, gp, g_old, fxy)
-        FXY[0, 0] = fxy[0]
-        FXY[0, 1] = fxy[1]
-        # a start already past a guard that checks the start (e.g. the swing foot below the ground
-        # outside the strike window: a scuff at t = 0)
-        for gi in range(ng):
-            at_start = gk[gi, GK_AT_START]
-            if at_start == 0 or gk[gi, GK_ACTION] == A_OFF or gk[gi, GK_DIR] > 0 or not g_old[gi] < -START_TOL:
-                continue
-            if at_start == 2:   # checked against the strike window, whatever the guard's own window
-                fx, fy, vx, vy = _foot(x, pp)
-                if fx * ground[0] - fy * ground[1] >= gp[gi, GP_WINDOW]:
+            status = ST_NON_FINITE
+        elif abs(r) < sing_tol:
+            status = ST_SINGULAR
+        else:
+            for i in range(m):
+                if not (math.isfinite(x[i]) and math.isfinite(K[0, i])):
+                    # e.g. dq = 1e308: the squared velocities overflow at once
+                    status = ST_NON_FINITE
+                    break
+        if status == ST_RUNNING:
+            guard_values(x, pp, c, ground, gk, gp, g_old, fxy)
+            FXY[0, 0] = fxy[0]
+            FXY[0, 1] = fxy[1]
+            # a start already past a guard that checks the start (e.g. the swing foot below the ground
+            # outside the strike window: a scuff at t = 0)
+            for gi in range(ng):
+                at_start = gk[gi, GK_AT_START]
+                if at_start == 0 or gk[gi, GK_ACTION] == A_OFF or gk[gi, GK_DIR] > 0 or not g_old[gi] < -START_TOL:
                     continue
-            elif not guard_active(gi, x, pp, ground, gk, gp, False):
-                continue
-            if nev < max_events:
-                EC[nev] = gk[gi, GK_EVENT]
-                EG[nev] = gi
-                ET[nev] = t
-                for i in range(m):
-                    EX[nev, i] = x[i]
-                nev += 1
-            if gk[gi, GK_ACTION] == A_STOP:
-                return npts, T, X, gk[gi, GK_STATUS], nev, EC, ET, EX, EG, stats, U, FXY
+                if at_start == 2:   # checked against the strike window, whatever the guard's own window
+                    fx, fy, vx, vy = _foot(x, pp)
+                    if fx * ground[0] - fy * ground[1] >= gp[gi, GP_WINDOW]:
+                        continue
+                elif not guard_active(gi, x, pp, ground, gk, gp, False):
+                    continue
+                if nev < max_events:
+                    EC[nev] = gk[gi, GK_EVENT]
+                    EG[nev] = gi
+                    ET[nev] = t
+                    for i in range(m):
+                        EX[nev, i] = x[i]
+                    nev += 1
+                if gk[gi, GK_ACTION] == A_STOP:
+                    status = gk[gi, GK_STATUS]
+                    break
 
         # initial step (Hairer's heuristic, as in scipy)
         if h_init > 0:
@@ -448,7 +457,12 @@ def _make_simulate(method):
                 status = ST_TIME_LIMIT
                 break
             hs = h_next
-        return npts, T, X, status, nev, EC, ET, EX, EG, stats, U, FXY
+        # (the DP5 build calls only DP5's: method is a constant of this closure)
+        if method == M_DP5:
+            AU, AE, AdE, Aden, AA = _outputs_at_dp5(T, X, npts if with_outputs else 0, pp, same, act, cd)
+        else:
+            AU, AE, AdE, Aden, AA = _outputs_at_dop853(T, X, npts if with_outputs else 0, pp, same, act, cd)
+        return npts, T, X, status, nev, EC, ET, EX, EG, stats, U, FXY, AU, AE, AdE, Aden, AA
 
     return simulate
 
@@ -458,12 +472,14 @@ simulate_dp5 = _make_simulate(M_DP5)
 simulate_dop853 = _make_simulate(M_DOP853)
 
 
-def _make_along(method):
-    """:func:`along` for one integrator (its evaluations are that integrator's trial step's, :func:`_eval`)."""
-    @_per_method(method, error_model="numpy")
-    def along(T, X, npts, pp, same, act, cd):
-        """At stored states: torques (m, npts), outputs and their rates (k, npts), decoupling
-        term (npts,) and the plant's accelerations ddq (N, npts)."""
+def _make_outputs_at(method):
+    """:func:`_outputs_at` for one integrator (a constant of the closure, as for :func:`_eval`: the other
+    integrator's trial step is never compiled into a build)."""
+    @_per_method(method, error_model="numpy", inline="always")
+    def _outputs_at(T, X, npts, pp, same, act, cd):
+        """At the stored states X[:npts]: torques (m, npts), outputs and their rates (k, npts), decoupling
+        term (npts,) and the plant's accelerations ddq (N, npts), each from one evaluation of the closed loop
+        by the integrator's trial step (:func:`_eval`). Inlined into :func:`simulate`, after its integration."""
         n = N
         nu = act.shape[0]
         k = n_outputs(cd)
@@ -499,11 +515,11 @@ def _make_along(method):
             for i in range(n):
                 A[i, j] = xd[n + i]
         return U, E, dE, den, A
-    return along
+    return _outputs_at
 
 
-along_dp5 = _make_along(M_DP5)
-along_dop853 = _make_along(M_DOP853)
+_outputs_at_dp5 = _make_outputs_at(M_DP5)
+_outputs_at_dop853 = _make_outputs_at(M_DOP853)
 
 
 # --- the batch: many runs of one module in one call, across the cores (numba threads)
@@ -558,14 +574,18 @@ def _make_batch_one(method):
         act = act.copy()
         gk = gk.copy()
         lim = s[BS_VMAX:BS_MIN_STEP + 1].copy()
+        # False (the metrics below need no outputs at every point), as a plain bool computed at run time: a
+        # literal False is a type of its own for numba and would compile a second simulate beside the one
+        # single runs compiled and cached
+        no_outputs = max_points < 0
         if method == M_DP5:
-            npts, T, X, status, nev, EC, ET, EX, EG, st, US, FXY = simulate_dp5(
+            npts, T, X, status, nev, EC, ET, EX, EG, st, US, FXY, _au, _ae, _ade, _aden, _aa = simulate_dp5(
                 X0[r].copy(), s[BS_T0], s[BS_T_MAX], s[BS_RTOL], s[BS_ATOL], s[BS_H_INIT], s[BS_H_MAX], pp, SAME[r],
-                act, cd, C[r].copy(), G[r].copy(), gk, GP[r].copy(), lim, max_points, max_events)
+                act, cd, C[r].copy(), G[r].copy(), gk, GP[r].copy(), lim, max_points, max_events, no_outputs)
         else:
-            npts, T, X, status, nev, EC, ET, EX, EG, st, US, FXY = simulate_dop853(
+            npts, T, X, status, nev, EC, ET, EX, EG, st, US, FXY, _au, _ae, _ade, _aden, _aa = simulate_dop853(
                 X0[r].copy(), s[BS_T0], s[BS_T_MAX], s[BS_RTOL], s[BS_ATOL], s[BS_H_INIT], s[BS_H_MAX], pp, SAME[r],
-                act, cd, C[r].copy(), G[r].copy(), gk, GP[r].copy(), lim, max_points, max_events)
+                act, cd, C[r].copy(), G[r].copy(), gk, GP[r].copy(), lim, max_points, max_events, no_outputs)
         OI[r, BI_STATUS] = status
         OI[r, BI_NPTS] = npts
         OI[r, BI_NEV] = nev

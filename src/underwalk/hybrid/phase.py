@@ -157,13 +157,18 @@ class PhaseSimulator:
         self.mod = phase_module(plant, controller)
 
     def integrate(self, x0, t0: float, t_max: float):
-        """The raw compiled call."""
+        """The raw compiled call: (n_points, T, X, status code, n_events, EC, ET, EX, EG, stats, U, FXY)."""
+        return self._simulate(x0, t0, t_max, False)[:12]
+
+    def _simulate(self, x0, t0: float, t_max: float, with_outputs: bool):
+        """The compiled simulate; with ``with_outputs`` also the torques, outputs, decoupling term and
+        accelerations at the stored points (its last five results)."""
         s = self.settings
         # one compiled function per integrator: a build compiles only the one it runs
         simulate = self.mod.simulate_dp5 if s.integrator == "DP5" else self.mod.simulate_dop853
         return self._compiled(simulate, x0, float(t0), float(t_max), s.rtol, s.atol, 0.0, s.max_step,
                               self.pp, self.same, self.act, self.cd, self.c, self.ground, self.gk, self.gp,
-                              self.lim, s.max_points, 64)
+                              self.lim, s.max_points, 64, bool(with_outputs))
 
     def _compiled(self, fn, *args):
         """fn(*args), numba's compile errors of a user's template said as one message naming the file."""
@@ -183,11 +188,9 @@ class PhaseSimulator:
         x0 = np.concatenate([_vec(q0, n, "q0"), _vec(dq0, n, "dq0")])
         if not (math.isfinite(t_max) and t_max > t0):
             raise ParameterError(f"t_max = {t_max!r} s: must be finite and > t0 = {t0!r}")
-        npts, T, X, code, nev, EC, ET, EX, EG, st, _U, _FXY = self.integrate(x0, t0, t_max)
+        npts, T, X, code, nev, EC, ET, EX, EG, st, _U, _FXY, U, E, dE, den, A = self._simulate(x0, t0, t_max, True)
         T = T[:npts].copy()
         Xs = np.ascontiguousarray(X[:npts])
-        along = self.mod.along_dp5 if self.settings.integrator == "DP5" else self.mod.along_dop853
-        U, E, dE, den, A = self._compiled(along, T, Xs, npts, self.pp, self.same, self.act, self.cd)
         code = int(code)
         events = [(EVENT_NAMES[int(EC[i])], float(ET[i]), EX[i].copy()) for i in range(nev)]
         stats = {"nfev": int(st[0]), "accepted": int(st[1]), "rejected": int(st[2])}

@@ -599,7 +599,7 @@ def _make_batch_one(method):
             if EC[e] == ev_scuff and ns < SC.shape[1]:
                 SC[r, ns] = ET[e]
                 ns += 1
-        # torques, outputs and the foot along the stored points, as along() and StepResult.metrics compute them
+        # torques, outputs and the foot along the stored points, as _outputs_at and StepResult.metrics compute them
         nu = act.shape[0]
         k = n_outputs(cd)
         ws = make_work(cd)

@@ -175,6 +175,20 @@ def _dense_dop853(t, x, xn, hs, K, F, xs, pp, same, act, cd, ws, D, h, L, f, acc
             F[3 + r, i] = hs * a
 
 
+@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
+def _record_event(EC, EG, ET, EX, nev, gk, gi, t, x):
+    """Record guard gi's event at (t, x) as event nev while the table has room; returns the new count
+    (the table holds the first max_events = EC.shape[0] events)."""
+    if nev >= EC.shape[0]:
+        return nev
+    EC[nev] = gk[gi, GK_EVENT]
+    EG[nev] = gi
+    ET[nev] = t
+    for i in range(x.shape[0]):
+        EX[nev, i] = x[i]
+    return nev + 1
+
+
 def _make_simulate(method):
     """:func:`simulate` for one integrator (``method``: M_DP5 or M_DOP853), a constant of the closure.
 
@@ -276,13 +290,7 @@ def _make_simulate(method):
                         continue
                 elif not guard_active(gi, x, pp, ground, gk, gp, False):
                     continue
-                if nev < max_events:
-                    EC[nev] = gk[gi, GK_EVENT]
-                    EG[nev] = gi
-                    ET[nev] = t
-                    for i in range(m):
-                        EX[nev, i] = x[i]
-                    nev += 1
+                nev = _record_event(EC, EG, ET, EX, nev, gk, gi, t, x)
                 if gk[gi, GK_ACTION] == A_STOP:
                     status = gk[gi, GK_STATUS]
                     break
@@ -400,13 +408,8 @@ def _make_simulate(method):
                 if action == A_STOP:
                     if s < s_stop:
                         s_stop, g_stop = s, gi
-                elif nev < max_events:
-                    EC[nev] = gk[gi, GK_EVENT]
-                    EG[nev] = gi
-                    ET[nev] = t + s * hs
-                    for i in range(m):
-                        EX[nev, i] = xs[i]
-                    nev += 1
+                else:
+                    nev = _record_event(EC, EG, ET, EX, nev, gk, gi, t + s * hs, xs)
             if g_stop >= 0:
                 _interp(method, x, hs, K, F, s_stop, xs)
                 t = t + s_stop * hs
@@ -421,13 +424,7 @@ def _make_simulate(method):
                 for a in range(nu):
                     U[npts, a] = tau[a]
                 npts += 1
-                if nev < max_events:
-                    EC[nev] = gk[g_stop, GK_EVENT]
-                    EG[nev] = g_stop
-                    ET[nev] = t
-                    for i in range(m):
-                        EX[nev, i] = x[i]
-                    nev += 1
+                nev = _record_event(EC, EG, ET, EX, nev, gk, g_stop, t, x)
                 status = gk[g_stop, GK_STATUS]
                 break
 

@@ -460,7 +460,7 @@
     ctx.strokeStyle = "#6b4f2a"; ctx.lineWidth = 1.4; ctx.beginPath();
     ctx.moveTo(X(xmin - 0.2), Y(-Math.tan(slope) * (xmin - 0.2))); ctx.lineTo(X(xmax + 0.2), Y(-Math.tan(slope) * (xmax + 0.2)));
     ctx.stroke();
-    const f = frames[k % frames.length];
+    const f = frames[((k % frames.length) + frames.length) % frames.length];
     const n = f.P.length - 1, hip = Math.max(1, Math.floor(n / 2));
     for (const [a, b, col] of [[0, hip, "#1f4e99"], [hip, n, "#d62728"]]) {
       ctx.beginPath();
@@ -478,7 +478,9 @@
     const run = T.lastRun;
     if (run && run.anim && run.anim.length && ANIM.playing) {
       // the whole motion in about 3 s whatever its duration (slow motion for a 0.12 s step)
-      const k = Math.floor(((now - ANIM.start) / 3000) * run.anim.length) % run.anim.length;
+      // (a result that arrived within this frame set ANIM.start after the frame's time stamp `now`: the
+      // elapsed time is then negative, and a negative k indexed no frame)
+      const k = Math.floor((Math.max(0, now - ANIM.start) / 3000) * run.anim.length) % run.anim.length;
       if (k !== ANIM.frame) { ANIM.frame = k; drawAnimFrame(run, k); }
     }
     requestAnimationFrame(animLoop);

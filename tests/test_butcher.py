@@ -38,7 +38,7 @@ def _generated():
         out[:] = _ode(ts, xs)
         return 1.0 + ts          # the health number: finite, varies by stage
 
-    env = {"njit": lambda **kw: (lambda fn: fn), "_REFCOUNTS": False, "math": math, "rhs": rhs}
+    env = {"njit": lambda **kw: (lambda fn: fn), "_REFCOUNTS": False, "COMPILED_ONLY": {}, "math": math, "rhs": rhs}
     exec(compile(_butcher.trial_steps_source(), "<trial steps>", "exec"), env)   # our own generated code
     return env["_try_dp5"], env["_try_dop853"]
 

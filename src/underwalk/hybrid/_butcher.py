@@ -57,7 +57,7 @@ DP5 = _dp5()
 #: Dormand-Prince 8(5,3): A (12, 12), B (12,), C (12,), E3 and E5 (13,), A_EXTRA (3, 16), C_EXTRA (3,), D (4, 16)
 DOP853 = _dop853()
 
-_DECORATOR = '@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)'
+_DECORATOR = '@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS, **COMPILED_ONLY)'
 
 
 def _sum(coefs, rows) -> str:

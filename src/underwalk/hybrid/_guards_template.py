@@ -19,7 +19,13 @@ __all__ = ["GK_KIND", "GK_DIR", "GK_ACTION", "GK_JOINT", "GK_EVENT", "GK_STATUS"
            "GK_SIZE", "START_TOL", "GP_OFFSET", "GP_WINDOW", "K_FOOT_HEIGHT", "K_PHASE", "K_JOINT_HEIGHT",
            "K_DPHASE", "A_OFF", "A_STOP", "A_RECORD", "W_ALWAYS", "W_AHEAD_DOWN", "W_BEHIND", "M_DP5",
            "M_DOP853", "_plant_other", "_foot", "_joint", "guard_value", "guard_values", "guard_active",
-           "_interp", "_locate"]
+           "_interp", "_locate", "COMPILED_ONLY"]
+
+#: the options of a function that only compiled code calls: no entry point from Python and no C-callable
+#: wrapper. numba builds both for every function it compiles, and a cold build spent about a sixth of its
+#: time on the dozen that only ``simulate`` calls (docs/benchmarks.md). Such a function cannot be called
+#: from Python (its dispatcher raises).
+COMPILED_ONLY = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True}
 
 # --- guard table columns
 GK_KIND = 0        # K_*
@@ -58,14 +64,14 @@ M_DOP853 = 8
 _P = _butcher.DP5["P"]   # (7, 4)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", _nrt=False, **COMPILED_ONLY)
 def _plant_other(x, tau, pp, acc):
     """acc = D^-1 (B tau - h) of the plant with its own parameters (not inlined: one copy of the model)."""
     n = N
     forward_dynamics_into(x[:n], x[n:], tau, pp, acc)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", _nrt=False, **COMPILED_ONLY)
 def _foot(x, pp):
     """The swing foot's position and velocity at state x: the generated foot_state, compiled once and called.
 
@@ -77,13 +83,13 @@ def _foot(x, pp):
     return foot_state(x[:n], x[n:], pp)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", _nrt=False, **COMPILED_ONLY)
 def _joint(x, pp, j):
     """The position of joint point j at state x (the generated joint_point, compiled once and called)."""
     return joint_point(x[:N], pp, j)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", _nrt=False, **COMPILED_ONLY)
 def guard_value(gi, x, pp, c, ground, gk, gp):
     """Value of guard gi at state x."""
     n = N
@@ -105,7 +111,7 @@ def guard_value(gi, x, pp, c, ground, gk, gp):
     return s - gp[gi, GP_OFFSET]
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", _nrt=False, **COMPILED_ONLY)
 def guard_values(x, pp, c, ground, gk, gp, out, fxy):
     """Values of all guards at state x (as :func:`guard_value`; the swing foot's position computed once).
 
@@ -129,7 +135,7 @@ def guard_values(x, pp, c, ground, gk, gp, out, fxy):
     fxy[1] = fy
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", _nrt=False, **COMPILED_ONLY)
 def guard_active(gi, x, pp, ground, gk, gp, with_velocity):
     """The activity condition of guard gi at state x."""
     w = gk[gi, GK_WINDOW]
@@ -147,7 +153,7 @@ def guard_active(gi, x, pp, ground, gk, gp, with_velocity):
     return vx * ground[1] + vy * ground[0] < 0.0
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", _nrt=False, **COMPILED_ONLY)
 def _interp(method, x0, hstep, K, F, s, out):
     """The dense output at fraction s of the step from x0: Shampine's quartic (DP5), degree 7 (DOP853)."""
     m = x0.shape[0]
@@ -172,7 +178,7 @@ def _interp(method, x0, hstep, K, F, s, out):
         out[i] = y + x0[i]
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", _nrt=False, **COMPILED_ONLY)
 def _locate(method, gi, x0, hstep, K, F, pp, c, ground, gk, gp, g0, xs):
     """Root in s of guard gi on the dense output over the step (Illinois, ~1e-15 in s)."""
     a, b = 0.0, 1.0

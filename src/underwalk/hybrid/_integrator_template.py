@@ -151,7 +151,7 @@ _eval_dp5 = _make_eval(M_DP5)
 _eval_dop853 = _make_eval(M_DOP853)
 
 
-@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
+@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS, **COMPILED_ONLY)
 def _dense_dop853(t, x, xn, hs, K, F, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, W, ws1):
     """The three extra stages of DOP853's dense output and its coefficients F (7, m); W, ws1 scratch."""
     m = x.shape[0]
@@ -175,7 +175,7 @@ def _dense_dop853(t, x, xn, hs, K, F, xs, pp, same, act, cd, ws, D, h, L, f, acc
             F[3 + r, i] = hs * a
 
 
-@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS)
+@njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS, **COMPILED_ONLY)
 def _record_event(EC, EG, ET, EX, nev, gk, gi, t, x):
     """Record guard gi's event at (t, x) as event nev while the table has room; returns the new count
     (the table holds the first max_events = EC.shape[0] events)."""
@@ -557,7 +557,7 @@ BS_SIZE = 11
 
 def _make_batch_one(method):
     """:func:`_batch_one` for one integrator (see :func:`_make_simulate`)."""
-    @_per_method(method, error_model="numpy")
+    @_per_method(method, error_model="numpy", **COMPILED_ONLY)
     def _batch_one(r, X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_points, max_events, ev_scuff,
                    OI, OF, XE, PT, PV, FE, SC):
         """Run r of the batch: the phase, then the metrics of StepResult.metrics at its stored points."""

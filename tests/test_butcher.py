@@ -32,13 +32,15 @@ def _ode(t, x):
     return np.concatenate([dq, -np.sin(q) * (1.0 + 0.3 * np.arange(n)) + 0.5 * np.cos(3.0 * t) - 0.1 * dq])
 
 
-def _generated():
-    """The written-out trial steps as plain Python functions, calling :func:`_ode` as the closed loop."""
+def _generated(m: int):
+    """The written-out trial steps as plain Python functions for a state of size ``m`` (the build's 2 N),
+    calling :func:`_ode` as the closed loop."""
     def rhs(ts, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, out):
         out[:] = _ode(ts, xs)
         return 1.0 + ts          # the health number: finite, varies by stage
 
-    env = {"njit": lambda **kw: (lambda fn: fn), "_REFCOUNTS": False, "COMPILED_ONLY": {}, "math": math, "rhs": rhs}
+    env = {"njit": lambda **kw: (lambda fn: fn), "_REFCOUNTS": False, "COMPILED_ONLY": {}, "N": m // 2, "math": math,
+           "rhs": rhs}
     exec(compile(_butcher.trial_steps_source(), "<trial steps>", "exec"), env)   # our own generated code
     return env["_try_dp5"], env["_try_dop853"]
 
@@ -72,7 +74,7 @@ def _loop_step(tab, x, t, hs, dp5_first_stage=False):
 
 @pytest.mark.parametrize("method", ["DP5", "DOP853"])
 def test_the_written_out_step_is_the_tables_step_bit_for_bit(method):
-    try_dp5, try_dop853 = _generated()
+    try_dp5, try_dop853 = _generated(8)
     rng = np.random.default_rng(7)
     rtol, atol, m = 1e-9, 1e-9, 8
     for _ in range(20):
@@ -103,7 +105,7 @@ def test_the_written_out_step_is_the_tables_step_bit_for_bit(method):
 
 @pytest.mark.parametrize("method", ["DP5", "DOP853"])
 def test_the_written_out_step_is_scipys_step(method):
-    try_dp5, try_dop853 = _generated()
+    try_dp5, try_dop853 = _generated(6)
     rng = np.random.default_rng(11)
     cls = RK45 if method == "DP5" else DOP853
     for _ in range(10):

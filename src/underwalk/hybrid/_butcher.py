@@ -74,7 +74,7 @@ def _stage_loop(tab, dp5_first_stage: bool, solution_note: str = "") -> list[str
     """
     A, B, C = tab["A"], tab["B"], tab["C"]
     S = len(B)
-    out = ["    m = x.shape[0]",
+    out = ["    m = 2 * N",
            "    rmin = math.inf",
            "    rsum = 0.0",
            "    single = hs == 0.0",

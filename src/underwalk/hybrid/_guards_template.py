@@ -156,7 +156,7 @@ def guard_active(gi, x, pp, ground, gk, gp, with_velocity):
 @njit(cache=True, error_model="numpy", _nrt=False, **COMPILED_ONLY)
 def _interp(method, x0, hstep, K, F, s, out):
     """The dense output at fraction s of the step from x0: Shampine's quartic (DP5), degree 7 (DOP853)."""
-    m = x0.shape[0]
+    m = 2 * N       # the state's size, a constant of the build (see _butcher._stage_loop)
     if method == M_DP5:
         s2 = s * s
         s3 = s2 * s

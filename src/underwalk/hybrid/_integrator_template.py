@@ -154,7 +154,7 @@ _eval_dop853 = _make_eval(M_DOP853)
 @njit(cache=True, error_model="numpy", _nrt=_REFCOUNTS, **COMPILED_ONLY)
 def _dense_dop853(t, x, xn, hs, K, F, xs, pp, same, act, cd, ws, D, h, L, f, acc, tau, W, ws1):
     """The three extra stages of DOP853's dense output and its coefficients F (7, m); W, ws1 scratch."""
-    m = x.shape[0]
+    m = 2 * N       # a constant of the build (see _butcher._stage_loop)
     for s in range(13, 16):
         row = s - 13
         for i in range(m):

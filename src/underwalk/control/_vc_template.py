@@ -55,6 +55,12 @@ REFCOUNT_FREE = True     # inlined, allocating nothing: the integrator's hot pat
 CONTROL_ACC = True
 #: the coordinates no motor acts on (zero columns of MOTOR_S: B = MOTOR_S^T has a zero row there)
 _UNDRIVEN = np.array([not np.any(MOTOR_S[:, i] != 0.0) for i in range(N)])
+#: the constrained coordinates, constants of the build: they are the model's actuated ones and u the one
+#: left (VirtualConstraintController checks both), so the loops over them have known trip counts and indices,
+#: and LLVM unrolls them (cd's idx and ui hold the same numbers, for the Python side)
+_K = len(ACTUATED)
+_IDX = np.array(ACTUATED, dtype=np.int64)
+_U = ([i for i in range(N) if i not in ACTUATED] + [-1])[0]
 
 
 @njit(cache=True, error_model="numpy")
@@ -84,11 +90,11 @@ def control(t, x, cd, ws, D, h, tau):
     pc, idx, k1, k2, c, ui, br, nbr, cf, law = cd
     phi, dphi, ddphi, w, sc, gen, dd = ws
     n = N
-    k = idx.shape[0]
+    k = _K
     q = x[:n]
     dq = x[n:]
     mass_bias_into(q, dq, pc, D, h)
-    u = ui[0]
+    u = _U
     cu = c[u]
     th = 0.0
     dth = 0.0
@@ -98,12 +104,12 @@ def control(t, x, cd, ws, D, h, tau):
     eval_packed(br, nbr, cf, th, phi, dphi, ddphi)
     cphi = 0.0
     for a in range(k):
-        cphi += c[idx[a]] * dphi[a]
+        cphi += c[_IDX[a]] * dphi[a]
     num = h[u]
     den = D[u, u] * (1.0 - cphi) / cu
     cw = 0.0
     for a in range(k):
-        j = idx[a]
+        j = _IDX[a]
         e = q[j] - phi[a]
         de = dq[j] - dphi[a] * dth
         if law[0] == 0.0:
@@ -117,15 +123,15 @@ def control(t, x, cd, ws, D, h, tau):
     ddth = -num / den
     cdd = 0.0
     for a in range(k):
-        dd[idx[a]] = w[a] + dphi[a] * ddth
-        cdd += c[idx[a]] * dd[idx[a]]
+        dd[_IDX[a]] = w[a] + dphi[a] * ddth
+        cdd += c[_IDX[a]] * dd[_IDX[a]]
     ddqu = (ddth - cdd) / cu
     dd[u] = ddqu
     for a in range(k):
-        j = idx[a]
+        j = _IDX[a]
         s = D[j, u] * ddqu + h[j]
         for b in range(k):
-            s += D[j, idx[b]] * dd[idx[b]]
+            s += D[j, _IDX[b]] * dd[_IDX[b]]
         gen[a] = s
     # the motor torques: the generalized forces themselves, or through the motor map (B u)[idx] = gen
     if MOTOR_IDENTITY:
@@ -145,7 +151,7 @@ def control(t, x, cd, ws, D, h, tau):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def control_acc(cd, ws, acc):
-    if not _UNDRIVEN[cd[5][0]]:
+    if not _UNDRIVEN[_U]:
         return False
     dd = ws[6]
     for i in range(N):

@@ -28,7 +28,7 @@ __all__ = ["Controller"]
 HERE = Path(__file__).resolve().parent
 #: what a plug-in template may use from the model's generated module (imported in the template's header)
 TEMPLATE_IMPORTS = ("N, mass_bias_into, forward_dynamics_into, plant_solve_into, foot_position, foot_velocity,"
-                    " joint_positions, foot_state, joint_point, MOTOR_IDENTITY, MOTOR_S, MOTOR_INV")
+                    " joint_positions, foot_state, joint_point, ACTUATED, MOTOR_IDENTITY, MOTOR_S, MOTOR_INV")
 
 
 class Controller:

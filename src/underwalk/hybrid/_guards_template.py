@@ -22,9 +22,9 @@ __all__ = ["GK_KIND", "GK_DIR", "GK_ACTION", "GK_JOINT", "GK_EVENT", "GK_STATUS"
            "_interp", "_locate", "COMPILED_ONLY"]
 
 #: the options of a function that only compiled code calls: no entry point from Python and no C-callable
-#: wrapper. numba builds both for every function it compiles, and a cold build spent about a sixth of its
-#: time on the dozen that only ``simulate`` calls (docs/benchmarks.md). Such a function cannot be called
-#: from Python (its dispatcher raises).
+#: wrapper. numba builds both for every function it compiles; for the dozen that only ``simulate`` calls that
+#: was 2.1 s of a 27.5 s profiled cold build, about 5% of the real one (docs/benchmarks.md). Such a function
+#: must never be called from Python: numba gives it no entry point, and the call crashes the process.
 COMPILED_ONLY = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True}
 
 # --- guard table columns

@@ -104,3 +104,62 @@ def test_a_step_with_the_controllers_accelerations_is_the_step_with_the_plants_s
     assert np.abs(ra.tau[:, -1] - rb.tau[:, -1]).max() <= 1e-6 * max(1.0, np.abs(rb.tau).max())
     # and the runs did differ in how they got there (the controller's accelerations are not the solve's bits)
     assert not np.array_equal(ra.x, rb.x)
+
+
+def _pendubot():
+    """A 2-link chain with its motor on the first joint and the second joint free: the constrained
+    coordinate is q1 and the free one q2, the other way round from every walker, so the controller's
+    constants of the build (the model's ACTUATED = (0,), the free coordinate u = 1) are not the usual ones."""
+    from underwalk.constraints.cset import ConstraintSet
+    from underwalk.constraints.polynomial import Polynomial
+    from underwalk.model import Model
+    from underwalk.model.chain import Coordinates
+    from underwalk.model.params import ChainParams, Link
+
+    params = ChainParams((Link(1.0, 1.0, 0.5, 0.083, "link1"), Link(2.0, 1.0, 1.0, 0.33, "link2")), 9.81,
+                         actuated=(True, False))
+    model = Model(params, Coordinates((0, 1), ("q1", "q2"), "chain"), name="pendubot")
+    phi = Polynomial([0.1, 0.5, -0.2], (-3.0, 3.0))          # q1 = 0.1 + 0.5 q2 - 0.2 q2^2
+    cs = ConstraintSet({0: phi}, phase_index=1, n=2)
+    return model, phi, VirtualConstraintController(model, cs, Gains.poles(30.0, 1.0, 1))
+
+
+def test_the_controller_enforces_its_error_dynamics_with_the_motor_on_the_first_joint():
+    model, phi, ctrl = _pendubot()
+    assert model.actuated_indices == (0,) and ctrl.u == 1
+    k1, k2 = ctrl.gains.k1[0], ctrl.gains.k2[0]
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        q = rng.uniform(-1.5, 1.5, 2)
+        dq = rng.uniform(-3.0, 3.0, 2)
+        tau = ctrl(0.0, q, dq)                      # the compiled controller, through its public call
+        ddq = model.forward_dynamics(q, dq, tau)    # the plant's own solve, not the controller's arithmetic
+        th, dth, ddth = q[1], dq[1], ddq[1]
+        p0, p1, p2 = float(phi(th)), float(phi.d1(th)), float(phi.d2(th))
+        e, de = q[0] - p0, dq[0] - p1 * dth
+        dde = ddq[0] - p2 * dth * dth - p1 * ddth
+        resid = dde + k2 * de + k1 * e
+        # exact in exact arithmetic; in floating point a few roundings of the largest term, times the
+        # mass matrix's condition number (the plant's solve)
+        scale = abs(ddq[0]) + abs(p2) * dth * dth + abs(p1 * ddth) + k2 * abs(de) + k1 * abs(e)
+        cond = np.linalg.cond(model.mass_matrix(q))
+        assert abs(resid) <= 64 * EPS * cond * scale, (q, dq, resid, scale)
+
+
+def test_a_phase_on_the_first_joints_constraint_stays_on_it():
+    # from a state on the constraint (e = de = 0), the closed loop keeps e = 0 up to the integrator's error;
+    # the simulator's torques are the controller's at the stored states
+    model, phi, ctrl = _pendubot()
+    ph = PhaseSimulator(model, ctrl, [], Settings(rtol=1e-10, atol=1e-10))
+    q2, dq2 = 0.4, -0.8
+    q0 = np.array([float(phi(q2)), q2])
+    dq0 = np.array([phi.d1(q2) * dq2, dq2])
+    run = ph.run(q0, dq0, 1.0)
+    assert run.status == "time_limit" and run.t.size > 20
+    q, dq = run.x[:2], run.x[2:]
+    e = q[0] - np.array([float(phi(v)) for v in q[1]])
+    assert np.abs(e).max() <= 1e-7                   # rtol 1e-10 over ~100 steps, far below any motion here
+    assert np.abs(run.error[0]).max() <= 1e-7        # the simulator's own output says the same
+    for j in range(0, run.t.size, 7):
+        ref = ctrl(run.t[j], q[:, j], dq[:, j])
+        assert np.allclose(run.tau[:, j], ref, rtol=1e-12, atol=1e-12)

@@ -116,13 +116,13 @@ def test_a_start_below_hip_min_is_a_fall_at_once_in_both_paths():
 
 
 def test_every_run_is_done_once_whatever_the_thread_count():
-    # simulate_batch deals the runs to the threads in turn (thread w runs w, w + T, ...): with one
-    # thread, with two, with fewer runs than threads and a count that is not a multiple of T, every
-    # run is filled with its own numbers (a run dealt to no thread would keep status 0, "running")
+    # the threads take blocks of runs as they finish (batch_blocks): with one thread, with two, with fewer
+    # runs than threads, and in an order where the costs alternate (gain fastest, as underwalk sweep orders a
+    # grid), every run is filled with its own numbers (a run no thread took would keep status 0, "running")
     import numba
 
     sc = load_scenario("thesis-lagrange4")
-    points = [{"dq1": d, "gain": g} for g in (100.0, 1000.0) for d in (0.7, 1.3, 1.8)][:5]
+    points = [{"dq1": d, "gain": g} for d in (0.7, 1.3, 1.8) for g in (100.0, 1000.0)][:5]
     ref = run_batch(sc, points)
     assert set(ref.status) == {"foot_strike"}
     old = numba.get_num_threads()
@@ -137,3 +137,50 @@ def test_every_run_is_done_once_whatever_the_thread_count():
                     assert res.nfev[r] == ref.nfev[r]
     finally:
         numba.set_num_threads(old)
+
+
+@pytest.mark.parametrize("T", [1, 2, 3, 8])
+def test_batch_blocks_hand_out_every_run_once(T):
+    from underwalk.hybrid.phase import batch_blocks
+
+    for R in (0, 1, 2, 5, 37, 602):
+        take = batch_blocks(R, T)
+        blocks = list(iter(take, None))
+        assert take() is None                                   # and stays done
+        assert [r for lo, hi in blocks for r in range(lo, hi)] == list(range(R))
+        sizes = [hi - lo for lo, hi in blocks]
+        assert all(s >= 1 for s in sizes)
+        assert sizes == sorted(sizes, reverse=True)             # they shrink as the runs run out
+        if R >= 16 * T:
+            assert len(blocks) < R / 2                          # far fewer calls than runs
+
+
+def test_batch_blocks_from_several_threads_at_once():
+    import threading
+
+    from underwalk.hybrid.phase import batch_blocks
+
+    R, T = 5000, 4
+    take = batch_blocks(R, T, smallest=1)
+    got: list = []
+    lock = threading.Lock()
+
+    def work():
+        mine = list(iter(take, None))
+        with lock:
+            got.extend(mine)
+    threads = [threading.Thread(target=work) for _ in range(T)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert sorted(r for lo, hi in got for r in range(lo, hi)) == list(range(R))
+
+
+def test_batch_blocks_refuse_bad_counts():
+    from underwalk.errors import ParameterError
+    from underwalk.hybrid.phase import batch_blocks
+
+    for args in ((-1, 2), (10, 0), (10, 2, 0)):
+        with pytest.raises(ParameterError, match="batch_blocks"):
+            batch_blocks(*args)

@@ -697,23 +697,22 @@ def cd_push(out, cd):
 def _make_simulate_batch(method):
     """:func:`simulate_batch` for one integrator (see :func:`_make_simulate`)."""
     @_per_method(method, error_model="numpy", nogil=True)
-    def simulate_batch(w, T, X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_points, max_events, ev_scuff,
+    def simulate_batch(lo, hi, X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_points, max_events, ev_scuff,
                        OI, OF, XE, PT, PV, FE, SC):
-        """Runs w, w + T, w + 2T, ... of a batch of R runs of this module's phase, each as :func:`simulate`
-        and the metrics of a single run. ``underwalk.hybrid.phase.run_phase_batch`` calls it from T Python
-        threads at once, w = 0 .. T-1 (it holds no GIL: ``nogil``). X0 (R, 2N) starts, S (R, BS_SIZE)
-        settings, PP (R, P) plant parameters, SAME (R,) bool, CDS a typed list of R controller data, C (R, N)
-        phase weights, G (R, 2) ground, GP (R, G, 2) guard parameters, TGT (R, N) targets. Outputs (filled,
-        each thread its own rows): OI, OF, XE (R, 2N) final states, PT (R, m) peak |torque|, PV (R, N) peak
-        |velocity|, FE (R, k) final outputs, SC (R, w) scuff times (nan-padded by the caller); ev_scuff is
-        the scuff's event code.
+        """Runs lo .. hi-1 of a batch of R runs of this module's phase, each as :func:`simulate` and the
+        metrics of a single run. ``underwalk.hybrid.phase.run_phase_batch`` calls it from several Python
+        threads at once, each on the blocks of runs it takes in turn (``batch_blocks``); it holds no GIL
+        (``nogil``).
 
-        The runs are dealt to the threads in turn: a study's runs cost alike only where they are neighbours
-        (a grid of gain 100, then gain 1000), so contiguous blocks would put every slow run on one thread.
+        Inputs: X0 (R, 2N) starts, S (R, BS_SIZE) settings, PP (R, P) plant parameters, SAME (R,) bool,
+        CDS a typed list of R controller data, C (R, N) phase weights, G (R, 2) ground, GP (R, G, 2) guard
+        parameters, TGT (R, N) targets; ev_scuff is the scuff's event code. Outputs (filled, each call its
+        own rows): OI, OF, XE (R, 2N) final states, PT (R, m) peak |torque|, PV (R, N) peak |velocity|,
+        FE (R, k) final outputs, SC (R, w) scuff times (nan-padded by the caller).
+
         Python threads and not numba's ``prange``: the parallel loop's own lowering compiled the whole phase
         into its gufunc again, about 8 s of the batch's first compile (docs/benchmarks.md)."""
-        R = X0.shape[0]
-        for r in range(w, R, T):
+        for r in range(lo, hi):
             if method == M_DP5:
                 _batch_one_dp5(r, X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_points, max_events, ev_scuff,
                                OI, OF, XE, PT, PV, FE, SC)

@@ -264,6 +264,35 @@ def batch_signature(phase: PhaseSimulator) -> tuple:
             tuple(phase.act), cd_shape)
 
 
+def batch_blocks(R: int, T: int, smallest: int = 2):
+    """A function that hands out the next block ``(lo, hi)`` of runs 0 .. R-1 to whichever of T threads calls it,
+    and ``None`` when all are taken; safe to call from several threads at once.
+
+    The blocks shrink as the runs run out (guided scheduling): each is the larger of ``smallest`` and the runs
+    left over ``2 T``. So the threads take few blocks (each one a Python call into compiled code, some tens of
+    microseconds), and they finish nearly together whatever each run costs. Dealing the runs in turn, thread w
+    taking w, w + T, ..., had put every slow run on one thread where the costs alternate. A two-valued grid
+    does that in the order ``underwalk sweep`` gives its points, gain fastest: ``gain=100,1000`` over dq1 ran
+    at 0.17 s on two threads against 0.11 s for the same runs ordered by gain (docs/benchmarks.md).
+    """
+    import threading
+
+    if R < 0 or T < 1 or smallest < 1:
+        raise ParameterError(f"batch_blocks: R = {R}, T = {T}, smallest = {smallest}: need R >= 0, T >= 1, smallest >= 1")
+    lock = threading.Lock()
+    nxt = [0]
+
+    def take():
+        with lock:
+            lo = nxt[0]
+            if lo >= R:
+                return None
+            hi = min(R, lo + max(smallest, (R - lo) // (2 * T)))
+            nxt[0] = hi
+            return lo, hi
+    return take
+
+
 def run_phase_batch(phases, x0, t_max, *, t0: float = 0.0, strike_distance=0.05, target=None,
                     scuff_width: int = 8) -> BatchRun:
     """Run ``phases[r]`` from ``x0[r]`` to a stopping guard or ``t_max[r]``, all in one compiled call.
@@ -351,20 +380,26 @@ def run_phase_batch(phases, x0, t_max, *, t0: float = 0.0, strike_distance=0.05,
     from .compiled import announce_batch_compile
 
     announce_batch_compile(M, first.settings.integrator)
-    # as many Python threads as numba's thread count (NUMBA_NUM_THREADS, numba.set_num_threads), each its share of
-    # the runs in the compiled simulate_batch, which releases the GIL; the runs differ in cost by 5x and more
-    # (a gain of 1000 against 100), so simulate_batch deals them to the threads in turn. The first call
-    # compiles (numba's compiler lock makes the other threads wait for it).
+    # as many Python threads as numba's thread count (NUMBA_NUM_THREADS, numba.set_num_threads), each running
+    # blocks of runs in the compiled simulate_batch, which releases the GIL. The runs differ in cost by 5x and
+    # more (a gain of 1000 against 100) in any order a study gives them, so the threads take blocks as they
+    # finish (batch_blocks). The first call compiles (numba's compiler lock makes the other threads wait for it).
     T = max(1, min(int(get_num_threads()), R))
     args = (x0, S, PP, SAME, first.act, CDS, C, G, first.gk, GP, TGT, first.settings.max_points, 64, _SCUFF,
             OI, OF, XE, PT, PV, FE, SC)
     if T == 1:
-        simulate_batch(0, 1, *args)
+        simulate_batch(0, R, *args)
     else:
         from concurrent.futures import ThreadPoolExecutor
 
+        take = batch_blocks(R, T)
+
+        def work():
+            for lo, hi in iter(take, None):
+                simulate_batch(lo, hi, *args)
+
         with ThreadPoolExecutor(max_workers=T, thread_name_prefix="underwalk-batch") as pool:
-            for done in [pool.submit(simulate_batch, w, T, *args) for w in range(T)]:
+            for done in [pool.submit(work) for _ in range(T)]:
                 done.result()      # a failure in a thread is raised here
     codes = OI[:, M.BI_STATUS]
     return BatchRun(

@@ -6,9 +6,9 @@
 
 Each tree imports from its own ``src`` (``PYTHONPATH``) and keeps a code cache of its own (kept between
 invocations, under the system's temporary folder), so that both compile their own code once. Every run gets
-one numba thread. The VM's speed swings up to 1.6x within minutes. Alternating old and new, or running them at
-once, one per core (``--side-by-side``), compares them at the same state; a difference smaller than the
-spread of the rounds is not one.
+one numba thread unless ``--threads`` says more. The VM's speed swings up to 1.6x within minutes.
+Alternating old and new, or running them at once, one per core (``--side-by-side``), compares them at the
+same state; a difference smaller than the spread of the rounds is not one.
 """
 
 from __future__ import annotations
@@ -29,8 +29,8 @@ def cache_of(src: Path) -> Path:
     return Path(tempfile.gettempdir()) / f"underwalk-ab-{tag}"
 
 
-def start(label: str, src: Path, script: Path) -> tuple[str, subprocess.Popen]:
-    env = dict(os.environ, PYTHONPATH=str(src), UNDERWALK_CACHE_DIR=str(cache_of(src)), NUMBA_NUM_THREADS="1",
+def start(label: str, src: Path, script: Path, threads: int) -> tuple[str, subprocess.Popen]:
+    env = dict(os.environ, PYTHONPATH=str(src), UNDERWALK_CACHE_DIR=str(cache_of(src)), NUMBA_NUM_THREADS=str(threads),
                MPLBACKEND="Agg")
     return label, subprocess.Popen([sys.executable, str(script)], env=env, stdout=subprocess.PIPE, text=True)
 
@@ -42,8 +42,11 @@ def main() -> None:
     ap.add_argument("script", help="a script of bench/compare (steptime.py, batchmin.py, cold.py, fingerprints.py)")
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--side-by-side", action="store_true", help="run old and new at once, one per core")
+    ap.add_argument("--threads", type=int, default=1, help="numba's thread count in each run (default 1)")
     args = ap.parse_args()
     script = HERE / args.script
+    if args.threads < 1 or (args.side_by_side and args.threads > 1):
+        sys.exit("ab.py: --threads must be >= 1, and 1 with --side-by-side (one core each)")
     if not script.is_file():
         sys.exit(f"ab.py: no script {args.script!r} in {HERE}")
     trees = [("old", args.old.resolve()), ("new", args.new.resolve())]
@@ -53,7 +56,7 @@ def main() -> None:
     for _ in range(args.rounds):
         batches = [trees] if args.side_by_side else [[t] for t in trees]
         for batch in batches:
-            procs = [start(label, src, script) for label, src in batch]
+            procs = [start(label, src, script, args.threads) for label, src in batch]
             for label, p in procs:
                 out, _ = p.communicate()
                 for line in out.splitlines():

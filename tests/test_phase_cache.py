@@ -163,3 +163,28 @@ def test_batch_and_single_runs_leave_one_simulate_in_the_cache():
                                          ph.act, ph.cd, ph.c, ph.ground, ph.gk, ph.gp, ph.lim, s.max_points, 64, True))
     assert expected in keys
     assert not [k for k in keys if "Literal" in repr(k)]
+
+
+CALLEES = """
+import sys
+from underwalk.scenario import load_scenario
+from underwalk.walking import walk_scenario
+walk_scenario(load_scenario("compass-gait"), steps=1)
+mod = sys.modules[[n for n in sys.modules if n.startswith("underwalk_hyb_")][0]]
+for name in ("_record_event", "guard_active", "_interp", "_locate"):
+    print(name, len(getattr(mod, name).signatures), "Literal" in repr(getattr(mod, name).signatures))
+"""
+
+
+def test_simulates_callees_compile_once_each(tmp_path):
+    """In a fresh code cache, one phase compiles each of simulate's callees once. A literal argument at a call
+    site (a bare 0, -1, True or False) is a type of its own for numba: _record_event and guard_active were
+    compiled two and three times (about 0.3 s of a cold build) before their call sites passed typed values.
+    (``_interp`` and ``_locate`` get the integrator's code as a literal on purpose: one build each.)"""
+    env = dict(os.environ, UNDERWALK_CACHE_DIR=str(tmp_path), MPLBACKEND="Agg")
+    res = subprocess.run([sys.executable, "-c", CALLEES], env=env, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    got = {line.split()[0]: (int(line.split()[1]), line.split()[2] == "True") for line in res.stdout.splitlines()}
+    assert got["_record_event"] == (1, False), got
+    assert got["guard_active"] == (1, False), got
+    assert got["_interp"][0] == 1 and got["_locate"][0] == 1, got

@@ -254,7 +254,9 @@ def _make_simulate(method):
             X[0, i] = x0[i]
         T[0] = t
         npts = 1
-        nev = 0
+        # (np.int64 and np.bool_ below, not the bare literals: numba types a literal argument as a type of its
+        # own and compiled _record_event and guard_active once more for each, about 0.3 s of a cold build)
+        nev = np.int64(0)
         status = ST_RUNNING
         if method == M_DP5:
             r = _eval_dp5(t, x, pp, same, act, cd, ws, D, h, L, f, acc, tau, W, ws1, K[0])
@@ -288,7 +290,7 @@ def _make_simulate(method):
                     fx, fy, vx, vy = _foot(x, pp)
                     if fx * ground[0] - fy * ground[1] >= gp[gi, GP_WINDOW]:
                         continue
-                elif not guard_active(gi, x, pp, ground, gk, gp, False):
+                elif not guard_active(gi, x, pp, ground, gk, gp, np.bool_(False)):
                     continue
                 nev = _record_event(EC, EG, ET, EX, nev, gk, gi, t, x)
                 if gk[gi, GK_ACTION] == A_STOP:
@@ -382,7 +384,7 @@ def _make_simulate(method):
             # events on this step: the earliest stopping root wins; recording guards log their roots
             guard_values(xn, pp, c, ground, gk, gp, g_new, fxy)
             s_stop = 2.0
-            g_stop = -1
+            g_stop = np.int64(-1)
             dense = method == M_DP5      # DOP853's dense output costs 3 more evaluations: only when needed
             for gi in range(ng):
                 action = gk[gi, GK_ACTION]
@@ -403,7 +405,7 @@ def _make_simulate(method):
                         dense = True
                 s = _locate(method, gi, x, hs, K, F, pp, c, ground, gk, gp, go, xs)
                 _interp(method, x, hs, K, F, s, xs)
-                if not guard_active(gi, xs, pp, ground, gk, gp, True):
+                if not guard_active(gi, xs, pp, ground, gk, gp, np.bool_(True)):
                     continue
                 if action == A_STOP:
                     if s < s_stop:

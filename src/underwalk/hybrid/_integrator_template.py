@@ -557,127 +557,6 @@ BS_HAS_TARGET = 10
 BS_SIZE = 11
 
 
-def _make_batch_one(method):
-    """:func:`_batch_one` for one integrator (see :func:`_make_simulate`)."""
-    @_per_method(method, error_model="numpy", **COMPILED_ONLY)
-    def _batch_one(r, X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_points, max_events, ev_scuff,
-                   OI, OF, XE, PT, PV, FE, SC):
-        """Run r of the batch: the phase, then the metrics of StepResult.metrics at its stored points."""
-        n = N
-        m = 2 * n
-        # copies of this run's inputs: arrays of its own, so that the threads never touch the reference
-        # counts of shared arrays (contended atomics on one cache line cost more than the copies)
-        s = S[r].copy()
-        pp = PP[r].copy()
-        cd = CDS[r]
-        act = act.copy()
-        gk = gk.copy()
-        lim = s[BS_VMAX:BS_MIN_STEP + 1].copy()
-        # False (the metrics below need no outputs at every point), as a plain bool computed at run time: a
-        # literal False is a type of its own for numba and would compile a second simulate beside the one
-        # single runs compiled and cached
-        no_outputs = max_points < 0
-        if method == M_DP5:
-            npts, T, X, status, nev, EC, ET, EX, EG, st, US, FXY, _au, _ae, _ade, _aden, _aa = simulate_dp5(
-                X0[r].copy(), s[BS_T0], s[BS_T_MAX], s[BS_RTOL], s[BS_ATOL], s[BS_H_INIT], s[BS_H_MAX], pp, SAME[r],
-                act, cd, C[r].copy(), G[r].copy(), gk, GP[r].copy(), lim, max_points, max_events, no_outputs)
-        else:
-            npts, T, X, status, nev, EC, ET, EX, EG, st, US, FXY, _au, _ae, _ade, _aden, _aa = simulate_dop853(
-                X0[r].copy(), s[BS_T0], s[BS_T_MAX], s[BS_RTOL], s[BS_ATOL], s[BS_H_INIT], s[BS_H_MAX], pp, SAME[r],
-                act, cd, C[r].copy(), G[r].copy(), gk, GP[r].copy(), lim, max_points, max_events, no_outputs)
-        OI[r, BI_STATUS] = status
-        OI[r, BI_NPTS] = npts
-        OI[r, BI_NEV] = nev
-        OI[r, BI_NFEV] = st[0]
-        OI[r, BI_ACCEPTED] = st[1]
-        OI[r, BI_REJECTED] = st[2]
-        OI[r, BI_LAST_EVENT] = EC[nev - 1] if nev > 0 else 0
-        # the scuff times (the summary's "scuffs"), up to the table's width
-        ns = 0
-        for e in range(nev):
-            if EC[e] == ev_scuff and ns < SC.shape[1]:
-                SC[r, ns] = ET[e]
-                ns += 1
-        # torques, outputs and the foot along the stored points, as _outputs_at and StepResult.metrics compute them
-        nu = act.shape[0]
-        k = n_outputs(cd)
-        ws = make_work(cd)
-        D = np.empty((n, n))
-        L = np.empty((n, n))
-        h = np.empty(n)
-        f = np.empty(n)
-        acc = np.empty(n)
-        tau = np.empty(nu)
-        y = np.empty(k)
-        dy = np.empty(k)
-        xd = np.empty(m)
-        W = np.empty((16, m))
-        ws1 = np.empty(m)
-        U = np.empty((nu, npts))
-        FX = np.empty(npts)
-        FY = np.empty(npts)
-        for a in range(nu):
-            PT[r, a] = 0.0
-        for i in range(n):
-            PV[r, i] = 0.0
-        for j in range(npts):
-            x = X[j]
-            if j == npts - 1:
-                if method == M_DP5:
-                    _eval_dp5(T[j], x, pp, SAME[r], act, cd, ws, D, h, L, f, acc, tau, W, ws1, xd)
-                else:
-                    _eval_dop853(T[j], x, pp, SAME[r], act, cd, ws, D, h, L, f, acc, tau, W, ws1, xd)
-                outputs(T[j], x, cd, ws, y, dy)
-                for a in range(k):
-                    FE[r, a] = y[a]
-            for a in range(nu):
-                U[a, j] = US[j, a]
-                v = abs(US[j, a])
-                if v > PT[r, a] or v != v:
-                    PT[r, a] = v
-            for i in range(n):
-                v = abs(x[n + i])
-                if v > PV[r, i] or v != v:
-                    PV[r, i] = v
-            if FXY[j, 0] == FXY[j, 0]:         # the guards' foot at this point: the same call, the same state
-                FX[j] = FXY[j, 0]
-                FY[j] = FXY[j, 1]
-            else:
-                fx, fy, _vx, _vy = _foot(x, pp)     # (the position as foot_position computes it)
-                FX[j] = fx
-                FY[j] = fy
-        last = npts - 1
-        for i in range(m):
-            XE[r, i] = X[last, i]
-        OF[r, BF_T_END] = T[last]
-        OF[r, BF_STEP_LENGTH] = FX[last]
-        OF[r, BF_FOOT_HEIGHT_END] = FY[last]
-        best, jb = clearance_of(FX, FY, npts, s[BS_STRIKE_DISTANCE])
-        if jb >= 0:
-            OF[r, BF_MIN_CLEARANCE] = best
-            OF[r, BF_MIN_CLEARANCE_T] = T[jb]
-            OF[r, BF_MIN_CLEARANCE_X] = FX[jb]
-            OF[r, BF_MIN_CLEARANCE_Q1] = X[jb, 0]
-        else:
-            for col in range(BF_MIN_CLEARANCE, BF_MIN_CLEARANCE_Q1 + 1):
-                OF[r, col] = np.nan
-        if s[BS_HAS_TARGET] != 0.0:
-            mis = 0.0
-            for i in range(n):
-                v = abs(X[last, i] - TGT[r, i])
-                if v > mis or v != v:
-                    mis = v
-            OF[r, BF_MISALIGNMENT_MAX] = mis
-        else:
-            OF[r, BF_MISALIGNMENT_MAX] = np.nan
-        OF[r, BF_EFFORT] = effort_of(T, U, npts)
-    return _batch_one
-
-
-_batch_one_dp5 = _make_batch_one(M_DP5)
-_batch_one_dop853 = _make_batch_one(M_DOP853)
-
-
 @njit(cache=True)
 def cd_list(cd):
     """A typed list of controller data holding ``cd`` (for :func:`simulate_batch`'s CDS).
@@ -699,7 +578,7 @@ def cd_push(out, cd):
 def _make_simulate_batch(method):
     """:func:`simulate_batch` for one integrator (see :func:`_make_simulate`)."""
     @_per_method(method, error_model="numpy", nogil=True)
-    def simulate_batch(lo, hi, X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_points, max_events, ev_scuff,
+    def simulate_batch(lo, hi, X0, S, PP, SAME, act_in, CDS, C, G, gk_in, GP, TGT, max_points, max_events, ev_scuff,
                        OI, OF, XE, PT, PV, FE, SC):
         """Runs lo .. hi-1 of a batch of R runs of this module's phase, each as :func:`simulate` and the
         metrics of a single run. ``underwalk.hybrid.phase.run_phase_batch`` calls it from several Python
@@ -712,15 +591,122 @@ def _make_simulate_batch(method):
         own rows): OI, OF, XE (R, 2N) final states, PT (R, m) peak |torque|, PV (R, N) peak |velocity|,
         FE (R, k) final outputs, SC (R, w) scuff times (nan-padded by the caller).
 
+        Each run: the phase, then the metrics of StepResult.metrics at its stored points. The per-run code is
+        written here, in the loop, and not in a function of its own that the loop calls: numba emits every
+        callee's code again in its caller's library, so that function was one more copy of simulate and the
+        trial step to optimize and emit, about 2 s of the first batch's build (docs/benchmarks.md).
+
         Python threads and not numba's ``prange``: the parallel loop's own lowering compiled the whole phase
         into its gufunc again, about 8 s of the batch's first compile (docs/benchmarks.md)."""
+        n = N
+        m = 2 * n
         for r in range(lo, hi):
+            # copies of this run's inputs: arrays of its own, so that the threads never touch the reference
+            # counts of shared arrays (contended atomics on one cache line cost more than the copies)
+            s = S[r].copy()
+            pp = PP[r].copy()
+            cd = CDS[r]
+            act = act_in.copy()
+            gk = gk_in.copy()
+            lim = s[BS_VMAX:BS_MIN_STEP + 1].copy()
+            # False (the metrics below need no outputs at every point), as a plain bool computed at run time: a
+            # literal False is a type of its own for numba and would compile a second simulate beside the one
+            # single runs compiled and cached
+            no_outputs = max_points < 0
             if method == M_DP5:
-                _batch_one_dp5(r, X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_points, max_events, ev_scuff,
-                               OI, OF, XE, PT, PV, FE, SC)
+                npts, T, X, status, nev, EC, ET, EX, EG, st, US, FXY, _au, _ae, _ade, _aden, _aa = simulate_dp5(
+                    X0[r].copy(), s[BS_T0], s[BS_T_MAX], s[BS_RTOL], s[BS_ATOL], s[BS_H_INIT], s[BS_H_MAX], pp, SAME[r],
+                    act, cd, C[r].copy(), G[r].copy(), gk, GP[r].copy(), lim, max_points, max_events, no_outputs)
             else:
-                _batch_one_dop853(r, X0, S, PP, SAME, act, CDS, C, G, gk, GP, TGT, max_points, max_events,
-                                  ev_scuff, OI, OF, XE, PT, PV, FE, SC)
+                npts, T, X, status, nev, EC, ET, EX, EG, st, US, FXY, _au, _ae, _ade, _aden, _aa = simulate_dop853(
+                    X0[r].copy(), s[BS_T0], s[BS_T_MAX], s[BS_RTOL], s[BS_ATOL], s[BS_H_INIT], s[BS_H_MAX], pp, SAME[r],
+                    act, cd, C[r].copy(), G[r].copy(), gk, GP[r].copy(), lim, max_points, max_events, no_outputs)
+            OI[r, BI_STATUS] = status
+            OI[r, BI_NPTS] = npts
+            OI[r, BI_NEV] = nev
+            OI[r, BI_NFEV] = st[0]
+            OI[r, BI_ACCEPTED] = st[1]
+            OI[r, BI_REJECTED] = st[2]
+            OI[r, BI_LAST_EVENT] = EC[nev - 1] if nev > 0 else 0
+            # the scuff times (the summary's "scuffs"), up to the table's width
+            ns = 0
+            for e in range(nev):
+                if EC[e] == ev_scuff and ns < SC.shape[1]:
+                    SC[r, ns] = ET[e]
+                    ns += 1
+            # torques, outputs and the foot along the stored points, as _outputs_at and StepResult.metrics compute them
+            nu = act.shape[0]
+            k = n_outputs(cd)
+            ws = make_work(cd)
+            D = np.empty((n, n))
+            L = np.empty((n, n))
+            h = np.empty(n)
+            f = np.empty(n)
+            acc = np.empty(n)
+            tau = np.empty(nu)
+            y = np.empty(k)
+            dy = np.empty(k)
+            xd = np.empty(m)
+            W = np.empty((16, m))
+            ws1 = np.empty(m)
+            U = np.empty((nu, npts))
+            FX = np.empty(npts)
+            FY = np.empty(npts)
+            for a in range(nu):
+                PT[r, a] = 0.0
+            for i in range(n):
+                PV[r, i] = 0.0
+            for j in range(npts):
+                x = X[j]
+                if j == npts - 1:
+                    if method == M_DP5:
+                        _eval_dp5(T[j], x, pp, SAME[r], act, cd, ws, D, h, L, f, acc, tau, W, ws1, xd)
+                    else:
+                        _eval_dop853(T[j], x, pp, SAME[r], act, cd, ws, D, h, L, f, acc, tau, W, ws1, xd)
+                    outputs(T[j], x, cd, ws, y, dy)
+                    for a in range(k):
+                        FE[r, a] = y[a]
+                for a in range(nu):
+                    U[a, j] = US[j, a]
+                    v = abs(US[j, a])
+                    if v > PT[r, a] or v != v:
+                        PT[r, a] = v
+                for i in range(n):
+                    v = abs(x[n + i])
+                    if v > PV[r, i] or v != v:
+                        PV[r, i] = v
+                if FXY[j, 0] == FXY[j, 0]:         # the guards' foot at this point: the same call, the same state
+                    FX[j] = FXY[j, 0]
+                    FY[j] = FXY[j, 1]
+                else:
+                    fx, fy, _vx, _vy = _foot(x, pp)     # (the position as foot_position computes it)
+                    FX[j] = fx
+                    FY[j] = fy
+            last = npts - 1
+            for i in range(m):
+                XE[r, i] = X[last, i]
+            OF[r, BF_T_END] = T[last]
+            OF[r, BF_STEP_LENGTH] = FX[last]
+            OF[r, BF_FOOT_HEIGHT_END] = FY[last]
+            best, jb = clearance_of(FX, FY, npts, s[BS_STRIKE_DISTANCE])
+            if jb >= 0:
+                OF[r, BF_MIN_CLEARANCE] = best
+                OF[r, BF_MIN_CLEARANCE_T] = T[jb]
+                OF[r, BF_MIN_CLEARANCE_X] = FX[jb]
+                OF[r, BF_MIN_CLEARANCE_Q1] = X[jb, 0]
+            else:
+                for col in range(BF_MIN_CLEARANCE, BF_MIN_CLEARANCE_Q1 + 1):
+                    OF[r, col] = np.nan
+            if s[BS_HAS_TARGET] != 0.0:
+                mis = 0.0
+                for i in range(n):
+                    v = abs(X[last, i] - TGT[r, i])
+                    if v > mis or v != v:
+                        mis = v
+                OF[r, BF_MISALIGNMENT_MAX] = mis
+            else:
+                OF[r, BF_MISALIGNMENT_MAX] = np.nan
+            OF[r, BF_EFFORT] = effort_of(T, U, npts)
     return simulate_batch
 
 

@@ -63,7 +63,7 @@ def guards_module(model):
 def announce_batch_compile(mod, integrator: str, stream=None) -> bool:
     """Say once per process, on a terminal, that the batch simulator of phase module ``mod`` for
     ``integrator`` ("DP5" or "DOP853") is about to be compiled (its numba cache holds no index for it yet);
-    returns whether it said so. A first batch compiles 5-15 s beyond the single-run simulator, and a sweep's
+    returns whether it said so. A first batch compiles 4-10 s beyond the single-run simulator, and a sweep's
     progress bar would stand still meanwhile."""
     stream = sys.stderr if stream is None else stream
     key = (mod.__name__, integrator)
@@ -73,7 +73,7 @@ def announce_batch_compile(mod, integrator: str, stream=None) -> bool:
     cache = Path(mod.__file__).parent / "__pycache__"
     if any(cache.glob(f"{mod.__name__}.simulate_batch_{integrator.lower()}-*.nbi")):
         return False
-    print(f"underwalk: compiling the batch simulator ({integrator}; once, 5-15 s; later runs load it from the"
+    print(f"underwalk: compiling the batch simulator ({integrator}; once, 4-10 s; later runs load it from the"
           " cache)", file=stream, flush=True)
     return True
 

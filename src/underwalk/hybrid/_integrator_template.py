@@ -471,6 +471,17 @@ simulate_dp5 = _make_simulate(M_DP5)
 simulate_dop853 = _make_simulate(M_DOP853)
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _eval_work(cd, nu):
+    """Scratch for single evaluations of the closed loop and the outputs after them (:func:`_eval`, ``outputs``):
+    (ws, D, L, h, f, acc, tau (nu,), y, dy (k,), xd, W (16, 2N), ws1). For the passes over stored points of
+    :func:`_outputs_at` and the batch."""
+    n = N
+    k = n_outputs(cd)
+    return (make_work(cd), np.empty((n, n)), np.empty((n, n)), np.empty(n), np.empty(n), np.empty(n), np.empty(nu),
+            np.empty(k), np.empty(k), np.empty(2 * n), np.empty((16, 2 * n)), np.empty(2 * n))
+
+
 def _make_outputs_at(method):
     """:func:`_outputs_at` for one integrator (a constant of the closure, as for :func:`_eval`: the other
     integrator's trial step is never compiled into a build)."""
@@ -482,18 +493,7 @@ def _make_outputs_at(method):
         n = N
         nu = act.shape[0]
         k = n_outputs(cd)
-        ws = make_work(cd)
-        D = np.empty((n, n))
-        L = np.empty((n, n))
-        h = np.empty(n)
-        f = np.empty(n)
-        acc = np.empty(n)
-        tau = np.empty(nu)
-        y = np.empty(k)
-        dy = np.empty(k)
-        xd = np.empty(2 * n)
-        W = np.empty((16, 2 * n))
-        ws1 = np.empty(2 * n)
+        ws, D, L, h, f, acc, tau, y, dy, xd, W, ws1 = _eval_work(cd, nu)
         U = np.empty((nu, npts))
         E = np.empty((k, npts))
         dE = np.empty((k, npts))
@@ -637,18 +637,7 @@ def _make_simulate_batch(method):
             # torques, outputs and the foot along the stored points, as _outputs_at and StepResult.metrics compute them
             nu = act.shape[0]
             k = n_outputs(cd)
-            ws = make_work(cd)
-            D = np.empty((n, n))
-            L = np.empty((n, n))
-            h = np.empty(n)
-            f = np.empty(n)
-            acc = np.empty(n)
-            tau = np.empty(nu)
-            y = np.empty(k)
-            dy = np.empty(k)
-            xd = np.empty(m)
-            W = np.empty((16, m))
-            ws1 = np.empty(m)
+            ws, D, L, h, f, acc, tau, y, dy, xd, W, ws1 = _eval_work(cd, nu)
             U = np.empty((nu, npts))
             FX = np.empty(npts)
             FY = np.empty(npts)

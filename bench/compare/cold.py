@@ -7,12 +7,7 @@ runs ``Scenario.run`` there in a new process. Prints one line. Warm the cache fi
 
 from __future__ import annotations
 
-import os
-import shutil
-import subprocess
-import sys
-import tempfile
-from pathlib import Path
+from _fresh import run_with_model_only
 
 _CHILD = r"""
 import time
@@ -27,17 +22,7 @@ print(f"cold first thesis run {t2 - t1:.2f} s CPU (import and load {t1 - t0:.2f}
 
 
 def main() -> None:
-    src = os.environ.get("UNDERWALK_CACHE_DIR")
-    if not src or not any(Path(src).glob("underwalk_gen_*.py")):
-        sys.exit("cold.py: set UNDERWALK_CACHE_DIR to a code cache that holds the model's module (run a thesis step)")
-    with tempfile.TemporaryDirectory(prefix="underwalk-cold-") as d:
-        (Path(d) / "__pycache__").mkdir()
-        for f in Path(src).glob("underwalk_gen_*.py"):
-            shutil.copy(f, d)
-        for f in (Path(src) / "__pycache__").glob("underwalk_gen_*"):
-            shutil.copy(f, Path(d) / "__pycache__")
-        env = dict(os.environ, UNDERWALK_CACHE_DIR=d, MPLBACKEND="Agg")
-        subprocess.run([sys.executable, "-c", _CHILD], env=env, check=True)
+    run_with_model_only(_CHILD, "cold.py")
 
 
 if __name__ == "__main__":

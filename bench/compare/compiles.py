@@ -9,12 +9,7 @@ count. A function that shows up twice was compiled for two argument types (a lit
 
 from __future__ import annotations
 
-import os
-import shutil
-import subprocess
-import sys
-import tempfile
-from pathlib import Path
+from _fresh import run_with_model_only
 
 _CHILD = r"""
 import time
@@ -48,14 +43,7 @@ for what, go in (("first thesis run", sc.run), ("first batch", lambda: run_batch
 
 
 def main() -> None:
-    src = os.environ.get("UNDERWALK_CACHE_DIR")
-    if not src or not any(Path(src).glob("underwalk_gen_*.py")):
-        sys.exit("compiles.py: set UNDERWALK_CACHE_DIR to a code cache that holds the model's module (run a thesis step)")
-    with tempfile.TemporaryDirectory(prefix="underwalk-compiles-") as d:
-        for f in Path(src).glob("underwalk_gen_*.py"):
-            shutil.copy(f, d)
-        subprocess.run([sys.executable, "-c", _CHILD], env=dict(os.environ, UNDERWALK_CACHE_DIR=d, MPLBACKEND="Agg"),
-                       check=True)
+    run_with_model_only(_CHILD, "compiles.py")
 
 
 if __name__ == "__main__":
